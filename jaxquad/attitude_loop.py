@@ -1,0 +1,93 @@
+"""The attitude loop (30)-(41): desired attitude from the saturated virtual input, DO,
+auxiliary system, sliding-mode torques, torque clip, and adaptive estimates bhat of b = l/J."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad._pytree import pytree_dataclass
+from jaxquad.adaptive_law import EstimateBounds
+from jaxquad.plant import PlantState, euler_coupling
+from jaxquad.saturation import Limits, saturate_torque
+
+
+@pytree_dataclass
+class AttitudeGains:
+    """Table 2, attitude loop, (3,) each per axis phi, theta, psi: lam, alpha, c, h3, h4, gamma, o."""
+
+    lam: jax.Array
+    alpha: jax.Array
+    c: jax.Array
+    h3: jax.Array
+    h4: jax.Array
+    gamma: jax.Array
+    o: jax.Array
+
+
+@pytree_dataclass
+class AttitudeState:
+    """DO state z_att (rad/s^2), auxiliary beta3 (rad), beta4 (rad/s), estimates bhat of l/J (1/(kg m))."""
+
+    z: jax.Array
+    beta3: jax.Array
+    beta4: jax.Array
+    bhat: jax.Array
+
+
+@pytree_dataclass
+class AttitudeOutput:
+    """U_att before the clip (N m), u_att applied (N m), du_att, whether a torque was clipped,
+    dhat_att (rad/s^2) and sigma_att."""
+
+    U: jax.Array
+    u: jax.Array
+    du: jax.Array
+    clipped: jax.Array
+    dhat: jax.Array
+    sigma: jax.Array
+
+
+def desired_attitude(u_pos: jax.Array, psi_d: jax.Array) -> jax.Array:
+    """(30): (phi_c, theta_c, psi_d) (rad) from the saturated virtual input u_pos (u_z > 0)."""
+    c, s = jnp.cos(psi_d), jnp.sin(psi_d)
+    theta = jnp.arctan((u_pos[0] * c + u_pos[1] * s) / u_pos[2])
+    phi = jnp.arctan(jnp.cos(theta) * (u_pos[0] * s - u_pos[1] * c) / u_pos[2])
+    return jnp.stack([phi, theta, psi_d])
+
+
+def control(
+    state: AttitudeState,
+    plant: PlantState,
+    xi_d: tuple[jax.Array, jax.Array, jax.Array],
+    gains: AttitudeGains,
+    limits: Limits,
+    bounds: EstimateBounds,
+    J_nominal: jax.Array,
+    use_do: jax.Array,
+    use_aux: jax.Array,
+    use_adapt: jax.Array,
+) -> tuple[AttitudeState, AttitudeOutput]:
+    """Controller state derivative and outputs for the filtered reference xi_d = (xi_d,
+    xi_d_dot, xi_d_ddot); the Coriolis terms f_att use the nominal inertia (SPEC Section 1)."""
+    f = euler_coupling(plant.omega, J_nominal)
+    dhat = observer.estimate(state.z, gains.lam, plant.omega)
+    beta3_dot = auxiliary.first_rate(state.beta3, state.beta4, gains.h3)
+    e, e_dot = sliding_mode.tracking_error(plant.eta, plant.omega, xi_d[0], xi_d[1], state.beta3, beta3_dot)
+    sigma = sliding_mode.surface(e, e_dot, gains.c)
+    U = sliding_mode.control(
+        1.0 / state.bhat, e_dot, sigma, f, xi_d[2], use_do * dhat, state.beta3, state.beta4, beta3_dot,
+        gains.c, gains.alpha, gains.h3, gains.h4,
+    )  # fmt: skip
+    u, du, clipped = saturate_torque(U, limits)
+    bhat_rate = adaptive_law.rate(
+        state.bhat, sigma * u, state.beta4 * du, gains.gamma, gains.o, bounds.bhat_min, bounds.bhat_max
+    )
+    state_dot = AttitudeState(
+        z=observer.derivative(state.z, gains.lam, plant.omega, f, state.bhat * u),
+        beta3=beta3_dot,
+        beta4=auxiliary.second_rate(state.beta3, state.beta4, gains.h4, use_aux * state.bhat * du),
+        bhat=use_adapt * bhat_rate,
+    )
+    return state_dot, AttitudeOutput(U=U, u=u, du=du, clipped=clipped, dhat=dhat, sigma=sigma)

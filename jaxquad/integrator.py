@@ -1,0 +1,27 @@
+"""Fixed-step classical RK4 on pytrees (SPEC Section 7)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import jax
+
+Y = TypeVar("Y")
+
+
+def _axpy(a: jax.Array, x: Any, y: Y) -> Y:
+    return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
+
+
+def rk4_step(f: Callable[[jax.Array, Y], tuple[Y, Any]], t: jax.Array, dt: jax.Array, y: Y) -> tuple[Y, Any]:
+    """One RK4 step of y' = f(t, y) from t to t + dt, stages at t, t + dt/2, t + dt.
+
+    ``f`` returns (y', aux); the aux of the first stage (the signals at (t, y)) is returned.
+    """
+    k1, aux = f(t, y)
+    k2, _ = f(t + 0.5 * dt, _axpy(0.5 * dt, k1, y))
+    k3, _ = f(t + 0.5 * dt, _axpy(0.5 * dt, k2, y))
+    k4, _ = f(t + dt, _axpy(dt, k3, y))
+    increment = jax.tree.map(lambda a, b, c, d: (a + 2.0 * (b + c) + d) * (dt / 6.0), k1, k2, k3, k4)
+    return jax.tree.map(lambda yi, di: yi + di, y, increment), aux

@@ -1,0 +1,74 @@
+"""The parameter pytree of one closed-loop run: every physical parameter, gain, limit,
+disturbance amplitude and threshold is a leaf that can be batched or differentiated."""
+
+from __future__ import annotations
+
+import jax
+
+from jaxquad._pytree import pytree_dataclass
+from jaxquad.adaptive_law import EstimateBounds
+from jaxquad.attitude_loop import AttitudeGains
+from jaxquad.command_filter import FilterGains
+from jaxquad.disturbance import Disturbance
+from jaxquad.plant import Plant, PlantState
+from jaxquad.position_loop import PositionGains
+from jaxquad.reference import Reference
+from jaxquad.saturation import Limits
+
+
+@pytree_dataclass
+class Gains:
+    """Every controller parameter of SPEC Section 6 (the contents of a gains file, Section 9)."""
+
+    position: PositionGains
+    attitude: AttitudeGains
+    filter: FilterGains
+
+
+@pytree_dataclass
+class Nominal:
+    """The controller's nominal model (SPEC Section 6): m0 (kg), J0 (3,) (kg m^2), l0 (m).
+    Initial estimates ghat(0) = 1/m0, bhat(0) = l0/J0; Coriolis terms use J0."""
+
+    m: jax.Array
+    J: jax.Array
+    l: jax.Array
+
+
+@pytree_dataclass
+class Switches:
+    """Component switches for ablations, 1 = on, 0 = off: disturbance observer (dhat used in
+    the control laws), auxiliary systems (driven by du) and adaptation (estimate rates)."""
+
+    do: jax.Array
+    aux: jax.Array
+    adapt: jax.Array
+
+
+@pytree_dataclass
+class Thresholds:
+    """Metric parameters of SPEC Section 8: success bounds (m, rad), the ultimate window (s),
+    the divergence bound on pos_max (m), and the blow-up bound (any |state|) at which a
+    sample's state is frozen so that it cannot produce non-finite numbers."""
+
+    pos_success: jax.Array
+    yaw_success: jax.Array
+    ultimate_window: jax.Array
+    pos_diverged: jax.Array
+    blowup: jax.Array
+
+
+@pytree_dataclass
+class Params:
+    """All parameters of one run."""
+
+    plant: Plant
+    limits: Limits
+    gains: Gains
+    nominal: Nominal
+    bounds: EstimateBounds
+    disturbance: Disturbance
+    reference: Reference
+    initial: PlantState
+    switches: Switches
+    thresholds: Thresholds

@@ -1,0 +1,89 @@
+"""The position loop (13)-(23): DO, auxiliary system, sliding-mode virtual input, its
+saturation, and the adaptive estimate ghat of g_pos = 1/m."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad._pytree import pytree_dataclass
+from jaxquad.adaptive_law import EstimateBounds
+from jaxquad.plant import PlantState
+from jaxquad.reference import RefSample
+from jaxquad.saturation import Limits, VirtualInput, saturate_virtual_input
+
+
+@pytree_dataclass
+class PositionGains:
+    """Table 2, position loop: lam, alpha, c, h1, h2 (3,) per axis x, y, z; gamma, o scalars (gamma1, o1)."""
+
+    lam: jax.Array
+    alpha: jax.Array
+    c: jax.Array
+    h1: jax.Array
+    h2: jax.Array
+    gamma: jax.Array
+    o: jax.Array
+
+
+@pytree_dataclass
+class PositionState:
+    """DO state z_pos (m/s^2), auxiliary states beta1 (m), beta2 (m/s), estimate ghat of 1/m (1/kg)."""
+
+    z: jax.Array
+    beta1: jax.Array
+    beta2: jax.Array
+    ghat: jax.Array
+
+
+@pytree_dataclass
+class PositionOutput:
+    """The loop's signals at one instant: U_pos (N), the saturation, dhat_pos, sigma_pos."""
+
+    U: jax.Array
+    sat: VirtualInput
+    dhat: jax.Array
+    sigma: jax.Array
+
+
+def gravity_term(g: jax.Array) -> jax.Array:
+    """f_pos = (0, 0, -g) of (3) (m/s^2)."""
+    return jnp.stack([jnp.zeros_like(g), jnp.zeros_like(g), -g])
+
+
+def control(
+    state: PositionState,
+    plant: PlantState,
+    ref: RefSample,
+    gains: PositionGains,
+    limits: Limits,
+    bounds: EstimateBounds,
+    g: jax.Array,
+    use_do: jax.Array,
+    use_aux: jax.Array,
+    use_adapt: jax.Array,
+) -> tuple[PositionState, PositionOutput]:
+    """Controller state derivative and outputs; the ``use_*`` switches (1 = on, 0 = off)
+    remove the DO, the auxiliary system or adaptation for ablations."""
+    f = gravity_term(g)
+    dhat = observer.estimate(state.z, gains.lam, plant.v)
+    beta1_dot = auxiliary.first_rate(state.beta1, state.beta2, gains.h1)
+    e, e_dot = sliding_mode.tracking_error(plant.p, plant.v, ref.p, ref.v, state.beta1, beta1_dot)
+    sigma = sliding_mode.surface(e, e_dot, gains.c)
+    U = sliding_mode.control(
+        1.0 / state.ghat, e_dot, sigma, f, ref.a, use_do * dhat, state.beta1, state.beta2, beta1_dot,
+        gains.c, gains.alpha, gains.h1, gains.h2,
+    )  # fmt: skip
+    sat = saturate_virtual_input(U, limits)
+    ghat_rate = adaptive_law.rate(
+        state.ghat, jnp.dot(sigma, sat.u), jnp.dot(state.beta2, sat.du), gains.gamma, gains.o,
+        bounds.ghat_min, bounds.ghat_max,
+    )  # fmt: skip
+    state_dot = PositionState(
+        z=observer.derivative(state.z, gains.lam, plant.v, f, state.ghat * sat.u),
+        beta1=beta1_dot,
+        beta2=auxiliary.second_rate(state.beta1, state.beta2, gains.h2, use_aux * state.ghat * sat.du),
+        ghat=use_adapt * ghat_rate,
+    )
+    return state_dot, PositionOutput(U=U, sat=sat, dhat=dhat, sigma=sigma)

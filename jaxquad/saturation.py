@@ -1,0 +1,70 @@
+"""Input limits: the virtual-input saturation of the position loop (SPEC Section 4) and the
+torque clip of the attitude loop (SPEC Section 5)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad._pytree import pytree_dataclass
+
+
+@pytree_dataclass
+class Limits:
+    """Actuator limits (Section 4 of the paper) and the controller's saturation design."""
+
+    thrust_min: jax.Array  # N
+    thrust_max: jax.Array  # N
+    tau_min: jax.Array  # (3,) N m
+    tau_max: jax.Array  # (3,) N m
+    tilt_max: jax.Array  # rad; pi/2 means no tilt cap
+    uz_min: jax.Array  # N, floor of the vertical virtual input
+    nu_pos: jax.Array  # (3,) N, clip of du_pos (the finite-energy bound after (17)); inf = none
+    nu_att: jax.Array  # (3,) N m, clip of du_att; inf = none
+
+
+@pytree_dataclass
+class VirtualInput:
+    """The saturated virtual input u_pos (N), the thrust sent to the plant (N), du_pos (N) and
+    which limit acted."""
+
+    u: jax.Array
+    thrust: jax.Array
+    du: jax.Array
+    thrust_clipped: jax.Array
+    tilt_capped: jax.Array
+    uz_raised: jax.Array
+
+
+def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
+    """SPEC Section 4: U_z floored at uz_min, the horizontal part capped at tan(tilt_max) U_z,
+    the thrust |Ubar| clipped to [thrust_min, thrust_max] (30), du_pos clipped to nu_pos (17)."""
+    uz_bar = jnp.maximum(U[2], limits.uz_min)
+    horizontal = U[:2]
+    norm_sq = jnp.sum(horizontal**2)
+    nonzero = norm_sq > 0
+    norm = jnp.sqrt(jnp.where(nonzero, norm_sq, 1.0))  # guarded: no NaN in value or gradient
+    no_cap = limits.tilt_max >= jnp.pi / 2
+    capacity = jnp.tan(jnp.where(no_cap, 0.0, limits.tilt_max)) * uz_bar
+    tilt_capped = nonzero & ~no_cap & (norm > capacity)
+    scale = jnp.where(tilt_capped, capacity / norm, 1.0)
+    u_bar = jnp.concatenate([horizontal * scale, uz_bar[None]])
+    thrust_bar = jnp.sqrt(jnp.sum(u_bar**2))
+    thrust = jnp.clip(thrust_bar, limits.thrust_min, limits.thrust_max)
+    u = (thrust / thrust_bar) * u_bar
+    return VirtualInput(
+        u=u,
+        thrust=thrust,
+        du=jnp.clip(u - U, -limits.nu_pos, limits.nu_pos),
+        thrust_clipped=(thrust_bar > limits.thrust_max) | (thrust_bar < limits.thrust_min),
+        tilt_capped=tilt_capped,
+        uz_raised=U[2] < limits.uz_min,
+    )
+
+
+def saturate_torque(U: jax.Array, limits: Limits) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """SPEC Section 5: u_att = clip(U_att, tau_min, tau_max), du_att clipped to nu_att;
+    returns (u_att, du_att, any torque clipped)."""
+    u = jnp.clip(U, limits.tau_min, limits.tau_max)
+    clipped = jnp.any((U > limits.tau_max) | (U < limits.tau_min))
+    return u, jnp.clip(u - U, -limits.nu_att, limits.nu_att), clipped

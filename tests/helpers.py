@@ -1,0 +1,47 @@
+"""Shared set-ups for the tests."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+import jaxquad as jq
+from jaxquad._pytree import replace
+from jaxquad.adaptive_law import EstimateBounds
+
+
+def smooth_params(dtype: str = "float64") -> jq.Params:
+    """Scenario B started on its reference, with limits so wide that no saturation, cap or
+    projection acts: the closed loop is a smooth ODE (for scipy, convergence and gradients)."""
+    p = jq.make("default", "B", dtype)
+    ref0 = p.reference(jnp.zeros((), p.plant.m.dtype))
+    wide = 1e4 * jnp.ones(3, p.plant.m.dtype)
+    limits = replace(
+        p.limits,
+        thrust_max=jnp.asarray(1e4, p.plant.m.dtype), tau_min=-wide, tau_max=wide,
+        tilt_max=jnp.asarray(jnp.pi / 2, p.plant.m.dtype), uz_min=jnp.asarray(1e-6, p.plant.m.dtype),
+        nu_pos=jnp.inf * wide, nu_att=jnp.inf * wide,
+    )  # fmt: skip
+    bounds = EstimateBounds(
+        ghat_min=1e-3 * p.bounds.ghat_min, ghat_max=1e3 * p.bounds.ghat_max,
+        bhat_min=1e-3 * p.bounds.bhat_min, bhat_max=1e3 * p.bounds.bhat_max,
+    )  # fmt: skip
+    initial = replace(p.initial, p=ref0.p, v=ref0.v)
+    return replace(p, limits=limits, bounds=bounds, initial=initial)
+
+
+def hover_params(d: list[float] | None = None, adapt: float = 0.0) -> jq.Params:
+    """Hover at (0, 0, 1) with psi_d = 0, a constant reference, exact estimates (nominal model
+    = true plant) and the constant disturbance ``d`` (default none); adaptation off unless asked."""
+    p = jq.make("default", "A")
+    f64 = p.plant.m.dtype
+    zeros3, zeros32 = jnp.zeros(3, f64), jnp.zeros((3, 2), f64)
+    target = jnp.asarray([0.0, 0.0, 1.0], f64)
+    ref = jq.SinusoidReference(target, zeros3, zeros32, zeros32, zeros32, jnp.zeros((), f64))
+    nominal = jq.params.Nominal(m=p.plant.m, J=p.plant.J, l=p.plant.l)
+    g0, b0 = 1.0 / nominal.m, nominal.l / nominal.J
+    bounds = EstimateBounds(ghat_min=0.5 * g0, ghat_max=2.0 * g0, bhat_min=0.5 * b0, bhat_max=2.0 * b0)
+    dist = jq.disturbance.make(offset=[0.0] * 6 if d is None else d)
+    return replace(
+        p, reference=ref, nominal=nominal, bounds=bounds, disturbance=dist,
+        initial=replace(p.initial, p=target), switches=replace(p.switches, adapt=jnp.asarray(adapt, f64)),
+    )  # fmt: skip

@@ -1,0 +1,94 @@
+"""vmap equals per-sample runs, jit equals eager, a Python loop equals the scan, and new
+parameter values never recompile."""
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import jaxquad as jq
+from jaxquad import closed_loop, compiled, rollout
+from jaxquad.integrator import rk4_step
+
+SHORT = jq.Horizon(0.5, 1e-3)
+
+
+def _variants():
+    base = jq.make("default", "A")
+    masses, alphas, steps = [1.7, 2.0, 2.4], [15.0, 20.0, 26.0], [6.0, 8.0, 10.0]
+    out = []
+    for m, a, s in zip(masses, alphas, steps, strict=True):
+        p = jq.set_path(base, "plant.m", jnp.asarray(m))
+        p = jq.set_path(p, "gains.position.alpha", jnp.full(3, a))
+        out.append(jq.set_path(p, "disturbance.step_amp[2,0]", s))
+    return out
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_vmap_over_a_batch_equals_per_sample_runs():
+    samples = _variants()
+    batched, axes = jq.stack(samples)
+    assert jax.tree.leaves(axes).count(0) == 3  # only the three varied leaves carry a batch axis
+    together = jq.simulate_batch(batched, axes, SHORT)
+    for i, p in enumerate(samples):
+        alone = jq.simulate_metrics(p, SHORT)
+        for a, b in zip(_leaves(alone), _leaves(together), strict=True):
+            np.testing.assert_allclose(b[i], a, rtol=1e-13, atol=1e-15)
+
+
+def test_jit_equals_eager_on_a_few_steps():
+    p = jq.make("default", "B")
+    state = jq.init(p)
+    f = partial(closed_loop.derivative, params=p)
+
+    def steps(s):
+        for k in range(5):
+            s, _ = rk4_step(f, jnp.asarray(k * 1e-3), jnp.asarray(1e-3), s)
+        return s
+
+    with jax.disable_jit():
+        eager = steps(state)
+    jitted = jax.jit(steps)(state)
+    for a, b in zip(_leaves(eager), _leaves(jitted), strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-15)
+
+
+def test_python_loop_of_steps_equals_the_scan():
+    p = jq.make("default", "A")
+    horizon = jq.Horizon(0.05, 1e-3)
+    carry = rollout._initial_carry(p)
+    step = jax.jit(partial(rollout._step, p, horizon))
+    for k in range(horizon.n_steps):
+        carry, _ = step(carry, jnp.asarray(k))
+    looped, _ = rollout._final_sample(p, horizon, carry)
+    scanned = jq.simulate_metrics(p, horizon)
+    for a, b in zip(_leaves(looped), _leaves(scanned), strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15)
+
+
+def test_new_values_of_mass_gains_and_amplitudes_do_not_retrace():
+    traces = []
+
+    def run(p):
+        traces.append(1)
+        return rollout.metrics_rollout(p, SHORT)
+
+    jitted = jax.jit(run)
+    for p in _variants():
+        jitted(p)
+    assert len(traces) == 1
+    batched, axes = jq.stack(_variants())
+    jq.simulate_batch(batched, axes, SHORT)
+    size = compiled._batch._cache_size()
+    scaled = jq.params.Params(
+        **{
+            **vars(batched),
+            **{k: jax.tree.map(lambda x: 1.01 * x, getattr(batched, k)) for k in ("plant", "gains", "disturbance")},
+        }
+    )
+    jq.simulate_batch(scaled, axes, SHORT)
+    assert compiled._batch._cache_size() == size

@@ -1,0 +1,50 @@
+"""The command line end to end, at a short horizon."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+FIGURES = ("trajectory_3d", "position", "attitude", "inputs", "observer", "estimates", "lyapunov")
+SPEC_KEYS = (
+    *("pos_rmse", "yaw_rmse", "pos_ultimate", "yaw_ultimate", "pos_max", "sat_fraction", "diverged", "success"),
+    *("kappa", "kappa_prime", "C", "nu_pos", "nu_att", "bound_holds_kappa", "bound_holds_kappa_prime"),
+)
+
+
+def _jaxquad(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "jaxquad", *args], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
+
+
+def test_simulate_writes_metrics_trajectory_and_figures(tmp_path):
+    gains = tmp_path / "gains.toml"
+    from jaxquad.gains_io import save_gains
+    from jaxquad.presets import table2_gains
+
+    save_gains(table2_gains("float32"), gains)
+    run = _jaxquad("simulate", "--scenario", "B", "--T", "2", "--dtype", "float32", "--gains", str(gains),
+                   "--set", "plant.m=2.2", "--save-every", "20", "--out", "run", cwd=tmp_path)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "pos_rmse" in run.stdout and "compile" in run.stdout
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert set(SPEC_KEYS) <= set(metrics)
+    data = np.load(tmp_path / "run" / "trajectory.npz")
+    assert data["t"].shape == (101,) and data["p"].shape == (101, 3)
+    assert data["g_true"].dtype == np.float32 and abs(float(data["g_true"]) - 1 / 2.2) < 1e-6
+    for name in FIGURES:
+        assert (tmp_path / "run" / f"{name}.png").stat().st_size > 10_000
+
+
+def test_reproduce_writes_both_scenarios_under_both_presets(tmp_path):
+    run = _jaxquad("reproduce", "--T", "1", "--out", "repro", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    table = (tmp_path / "repro" / "comparison.md").read_text()
+    for name in ("A_default", "B_default", "A_paper", "B_paper"):
+        assert f"| {name} |" in table
+    for n in range(1, 11):
+        scenario = "A" if n <= 5 else "B"
+        for preset in ("default", "paper"):
+            assert list((tmp_path / "repro" / f"{scenario}_{preset}").glob(f"fig{n:02d}_*.png"))

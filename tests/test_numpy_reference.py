@@ -1,0 +1,49 @@
+"""Agreement with an independent NumPy implementation of SPEC.md (benchmarks/numpy_spec.py,
+written from the spec alone): same vector field at random states, same metrics."""
+
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+
+import jaxquad as jq
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import numpy_spec  # noqa: E402
+
+CASES = [(preset, scenario) for preset in jq.PRESETS for scenario in jq.SCENARIOS]
+
+
+@pytest.mark.parametrize(("preset", "scenario"), CASES)
+def test_initial_state_and_vector_field_agree(preset, scenario):
+    p = jq.make(preset, scenario)
+    P = numpy_spec.params(preset, scenario)
+    x0, unravel = ravel_pytree(jq.init(p))
+    np.testing.assert_allclose(numpy_spec.initial_state(P, 1)[0], x0, rtol=1e-14, atol=1e-14)
+    rng = np.random.default_rng(0)
+    scale = np.concatenate([np.full(12, 0.5), np.full(10, 0.3), np.full(6, 0.2), np.full(12, 0.3)])
+    states = np.asarray(x0)[None] + scale * rng.standard_normal((64, 40))
+    states[:, 21] = np.asarray(x0)[21] * rng.uniform(0.6, 1.8, 64)  # ghat inside its interval
+    states[:, 37:] = np.asarray(x0)[37:] * rng.uniform(0.6, 1.8, (64, 3))  # bhat likewise
+    field = jax.jit(jax.vmap(lambda t, y: ravel_pytree(jq.derivative(t, unravel(y), p)[0])[0]))
+    for t in (0.0, 1.0, 3.7, 12.0):
+        ours = np.asarray(field(jnp.full(64, t), jnp.asarray(states)))
+        theirs, _ = numpy_spec.derivative(t, states, P)
+        np.testing.assert_allclose(ours, theirs, rtol=1e-11, atol=1e-10)
+
+
+@pytest.mark.parametrize(("preset", "scenario"), CASES)
+def test_metrics_of_a_run_agree(preset, scenario):
+    T = 6.0  # past every step onset of scenario A
+    ours = jq.simulate_metrics(jq.make(preset, scenario), jq.Horizon(T, 1e-3))
+    theirs = numpy_spec.simulate(numpy_spec.params(preset, scenario), B=1, T=T, dt=1e-3)
+    # The paper preset diverges: rounding differences (summation order) grow with the error,
+    # so its runs agree to the six digits SPEC.md reports for two implementations.
+    rel = 1e-6 if preset == "paper" else 1e-9
+    for name in ("pos_rmse", "yaw_rmse", "pos_max", "sat_fraction"):
+        assert float(getattr(ours, name)) == pytest.approx(float(theirs[name][0]), rel=rel, abs=1e-12), name
+    assert bool(ours.diverged) == bool(theirs["diverged"][0])
