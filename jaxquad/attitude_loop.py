@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad._broadcast import stack
 from jaxquad._pytree import pytree_dataclass
 from jaxquad.adaptive_law import EstimateBounds
 from jaxquad.plant import PlantState, euler_coupling
@@ -54,7 +55,7 @@ def desired_attitude(u_pos: jax.Array, psi_d: jax.Array) -> jax.Array:
     c, s = jnp.cos(psi_d), jnp.sin(psi_d)
     theta = jnp.arctan((u_pos[0] * c + u_pos[1] * s) / u_pos[2])
     phi = jnp.arctan(jnp.cos(theta) * (u_pos[0] * s - u_pos[1] * c) / u_pos[2])
-    return jnp.stack([phi, theta, psi_d])
+    return stack([phi, theta, psi_d])
 
 
 def control(

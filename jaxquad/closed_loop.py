@@ -94,7 +94,9 @@ def init(params: Params) -> State:
     ref = params.reference(jnp.zeros_like(params.plant.m))
     _, pos = _position_loop(position, x0, ref, params)
     alpha0 = attitude_loop.desired_attitude(pos.sat.u, ref.psi)
-    return State(plant=x0, position=position, filter=FilterState(h1=alpha0, h2=zeros), attitude=attitude)
+    state = State(plant=x0, position=position, filter=FilterState(h1=alpha0, h2=zeros), attitude=attitude)
+    batch = params.plant.m.shape  # trailing batch axes, () inside vmap (see jaxquad.layout)
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, x.shape[: x.ndim - len(batch)] + batch), state)
 
 
 def clip_estimates(state: State, params: Params) -> State:

@@ -21,7 +21,8 @@ from jaxquad._pytree import pytree_dataclass
 
 @pytree_dataclass
 class Disturbance:
-    """Amplitudes per channel; step/sinusoid/segment arrays have shape (6, K) (K may be 0)."""
+    """Amplitudes per channel; step/sinusoid/segment arrays have shape (6, K) (K may be 0).
+    Like every parameter, each may carry trailing batch axes (see :mod:`jaxquad.layout`)."""
 
     offset: jax.Array  # (6,)
     step_amp: jax.Array  # (6, Ks)
@@ -40,12 +41,13 @@ def evaluate(dist: Disturbance, t: jax.Array) -> jax.Array:
     positive = rise > 0
     s = jnp.clip((t - dist.step_onset) / jnp.where(positive, rise, 1.0), 0.0, 1.0)
     heaviside = jnp.where(positive, s * s * (3.0 - 2.0 * s), (t >= dist.step_onset).astype(t.dtype))
-    d = dist.offset + jnp.sum(dist.step_amp * heaviside, axis=-1)
-    d = d + jnp.sum(dist.sin_amp * jnp.sin(dist.sin_omega * t + dist.sin_phase), axis=-1)
+    d = dist.offset + jnp.sum(dist.step_amp * heaviside, axis=1)
+    d = d + jnp.sum(dist.sin_amp * jnp.sin(dist.sin_omega * t + dist.sin_phase), axis=1)
     n_segments = dist.pwc_values.shape[-1]
     if n_segments:
         index = jnp.clip(jnp.floor(t / dist.pwc_duration), 0, n_segments - 1).astype(jnp.int32)
-        d = d + dist.pwc_values @ jax.nn.one_hot(index, n_segments, dtype=t.dtype)
+        one_hot = jax.nn.one_hot(index, n_segments, dtype=t.dtype)
+        d = d + jnp.sum(dist.pwc_values * one_hot.reshape((1, n_segments) + (1,) * (dist.pwc_values.ndim - 2)), axis=1)
     return d
 
 

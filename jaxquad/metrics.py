@@ -13,6 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxquad._broadcast import stack
 from jaxquad._pytree import pytree_dataclass
 from jaxquad.closed_loop import Outputs, State
 from jaxquad.params import Gains, Params
@@ -80,7 +81,7 @@ def safe_sqrt(x: jax.Array) -> jax.Array:
 
 def safe_norm(x: jax.Array) -> jax.Array:
     """|x| with a finite gradient at x = 0."""
-    return safe_sqrt(jnp.sum(x**2))
+    return safe_sqrt(jnp.sum(x**2, axis=0))
 
 
 def lyapunov(state: State, out: Outputs, params: Params) -> tuple[jax.Array, jax.Array]:
@@ -91,41 +92,40 @@ def lyapunov(state: State, out: Outputs, params: Params) -> tuple[jax.Array, jax
     d_att = out.d_lumped[3:] - out.attitude.dhat
     g_err = 1.0 / plant.m - pos.ghat
     b_err = plant.l / plant.J - att.bhat
-    v_pos = 0.5 * (jnp.sum(out.position.sigma**2) + jnp.sum(pos.beta1**2) + jnp.sum(pos.beta2**2) + jnp.sum(d_pos**2))
+    v_pos = 0.5 * jnp.sum(out.position.sigma**2 + pos.beta1**2 + pos.beta2**2 + d_pos**2, axis=0)
     v_pos = v_pos + g_err**2 / (2.0 * gains.position.gamma)
     v_att = 0.5 * (out.attitude.sigma**2 + att.beta3**2 + att.beta4**2 + d_att**2) + b_err**2 / (
         2.0 * gains.attitude.gamma
     )
-    return v_pos, jnp.sum(v_att)
+    return v_pos, jnp.sum(v_att, axis=0)
 
 
 def rates(gains: Gains) -> jax.Array:
     """(kappa, kappa'): kappa = min(kappa1, kappa2) of (29), (45), (48), and
     kappa' = min(kappa, gamma1 o1, gamma_i o_i) (SPEC Section 8)."""
     p, a = gains.position, gains.attitude
-    kappa1 = jnp.min(
-        jnp.stack([jnp.min(p.alpha) - 0.5, jnp.min(p.h1), jnp.min(p.h2) - 0.5, jnp.min(p.lam) - 0.5, p.o / 2])
-    )
-    kappa2 = jnp.min(jnp.stack([a.alpha - 0.5, a.h3, a.h4 - 0.5, a.lam - 0.5, a.o / 2]))
+    kappa1 = jnp.min(stack([p.alpha - 0.5, p.h1, p.h2 - 0.5, p.lam - 0.5, stack([p.o / 2] * 3)]), axis=(0, 1))
+    kappa2 = jnp.min(stack([a.alpha - 0.5, a.h3, a.h4 - 0.5, a.lam - 0.5, a.o / 2]), axis=(0, 1))
     kappa = jnp.minimum(kappa1, kappa2)
-    return jnp.stack([kappa, jnp.minimum(kappa, jnp.minimum(p.gamma * p.o, jnp.min(a.gamma * a.o)))])
+    return stack([kappa, jnp.minimum(kappa, jnp.minimum(p.gamma * p.o, jnp.min(a.gamma * a.o, axis=0)))])
 
 
 def bound_constant(params: Params, nu_pos: jax.Array, nu_att: jax.Array) -> jax.Array:
     """C = C1 + C2 of (29), (45): C1 = (nu^2/4 + o1/2)/m^2, C2 = sum_i (nu_i^2/4 + o_i/2) b_i^2."""
     plant, gains = params.plant, params.gains
     c1 = (nu_pos**2 / 4 + gains.position.o / 2) / plant.m**2
-    c2 = jnp.sum((nu_att**2 / 4 + gains.attitude.o / 2) * (plant.l / plant.J) ** 2)
+    c2 = jnp.sum((nu_att**2 / 4 + gains.attitude.o / 2) * (plant.l / plant.J) ** 2, axis=0)
     return c1 + c2
 
 
-def empty(dtype: jnp.dtype) -> Accumulator:
-    """The accumulator before the first sample."""
-    zero = jnp.zeros((), dtype)
+def empty(dtype: jnp.dtype, batch_shape: tuple[int, ...] = ()) -> Accumulator:
+    """The accumulator before the first sample (for a trailing batch of ``batch_shape``)."""
+    zero = jnp.zeros(batch_shape, dtype)
     return Accumulator(
         pos_sq=zero, yaw_sq=zero, pos_max=zero, yaw_max=zero, pos_ultimate=zero, yaw_ultimate=zero,
-        any_limit=zero, limits=jnp.zeros(4, dtype), nu_pos=zero, nu_att=jnp.zeros(3, dtype),
-        V0=zero, V_max=zero, V_final=zero, C_required=jnp.full(2, -jnp.inf, dtype),
+        any_limit=zero, limits=jnp.zeros((4, *batch_shape), dtype), nu_pos=zero,
+        nu_att=jnp.zeros((3, *batch_shape), dtype), V0=zero, V_max=zero, V_final=zero,
+        C_required=jnp.full((2, *batch_shape), -jnp.inf, dtype),
     )  # fmt: skip
 
 
@@ -141,7 +141,7 @@ def update(
     window_steps = jnp.round(params.thresholds.ultimate_window / dt)
     in_window = k.astype(dtype) >= n_steps - window_steps
     sat = out.position.sat
-    flags = jnp.stack([sat.thrust_clipped, sat.tilt_capped, sat.uz_raised, out.attitude.clipped]).astype(dtype)
+    flags = stack([sat.thrust_clipped, sat.tilt_capped, sat.uz_raised, out.attitude.clipped]).astype(dtype)
     v_pos, v_att = lyapunov(state, out, params)
     V = v_pos + v_att
     V0 = jnp.where(k == 0, V, acc.V0)
@@ -157,7 +157,7 @@ def update(
         yaw_max=jnp.maximum(acc.yaw_max, e_yaw),
         pos_ultimate=jnp.where(in_window, jnp.maximum(acc.pos_ultimate, e_pos), acc.pos_ultimate),
         yaw_ultimate=jnp.where(in_window, jnp.maximum(acc.yaw_ultimate, e_yaw), acc.yaw_ultimate),
-        any_limit=acc.any_limit + jnp.max(flags),
+        any_limit=acc.any_limit + jnp.max(flags, axis=0),
         limits=acc.limits + flags,
         nu_pos=jnp.maximum(acc.nu_pos, safe_norm(sat.du)),
         nu_att=jnp.maximum(acc.nu_att, jnp.abs(out.attitude.du)),

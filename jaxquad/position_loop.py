@@ -77,7 +77,7 @@ def control(
     )  # fmt: skip
     sat = saturate_virtual_input(U, limits)
     ghat_rate = adaptive_law.rate(
-        state.ghat, jnp.dot(sigma, sat.u), jnp.dot(state.beta2, sat.du), gains.gamma, gains.o,
+        state.ghat, jnp.sum(sigma * sat.u, axis=0), jnp.sum(state.beta2 * sat.du, axis=0), gains.gamma, gains.o,
         bounds.ghat_min, bounds.ghat_max,
     )  # fmt: skip
     state_dot = PositionState(

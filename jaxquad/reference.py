@@ -45,9 +45,9 @@ class SinusoidReference:
         arg = self.omega * t + self.phase
         s, c = jnp.sin(arg), jnp.cos(arg)
         return RefSample(
-            p=self.offset + self.rate * t + jnp.sum(self.amp * s, axis=-1),
-            v=self.rate + jnp.sum(self.amp * self.omega * c, axis=-1),
-            a=-jnp.sum(self.amp * self.omega**2 * s, axis=-1),
+            p=self.offset + self.rate * t + jnp.sum(self.amp * s, axis=1),
+            v=self.rate + jnp.sum(self.amp * self.omega * c, axis=1),
+            a=-jnp.sum(self.amp * self.omega**2 * s, axis=1),
             psi=self.yaw,
         )
 

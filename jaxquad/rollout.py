@@ -64,9 +64,14 @@ def _step(params: Params, horizon: Horizon, carry: Carry, k: jax.Array) -> tuple
     new, out = rk4_step(partial(closed_loop.derivative, params=params), k.astype(dtype) * horizon.dt, horizon.dt, state)
     acc = metrics.update(acc, k, state, out, params, horizon.n_steps, horizon.dt)
     new = closed_loop.clip_estimates(new, params)
+    batch = frozen.ndim  # trailing batch axes (0 inside vmap)
+
+    def per_sample(reduce, x):
+        return reduce(x, axis=tuple(range(x.ndim - batch)))
+
     leaves = jax.tree.leaves(new)
-    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
-    largest = jnp.max(jnp.stack([jnp.max(jnp.abs(x)) for x in leaves]))
+    finite = jnp.all(jnp.stack([per_sample(jnp.all, jnp.isfinite(x)) for x in leaves]), axis=0)
+    largest = jnp.max(jnp.stack([per_sample(jnp.max, jnp.abs(x)) for x in leaves]), axis=0)
     frozen = frozen | ~finite | (largest > params.thresholds.blowup)
     new = jax.tree.map(lambda old, x: jnp.where(frozen, old, x), state, new)
     return (new, acc, frozen), None
@@ -95,8 +100,9 @@ def _final_sample(params: Params, horizon: Horizon, carry: Carry) -> tuple[Metri
 
 
 def _initial_carry(params: Params) -> Carry:
-    dtype = params.plant.m.dtype
-    return closed_loop.init(params), metrics.empty(dtype), jnp.asarray(False)
+    """Initial state, empty metrics and the frozen flags; the batch shape is that of the mass."""
+    m = params.plant.m
+    return closed_loop.init(params), metrics.empty(m.dtype, m.shape), jnp.zeros(m.shape, bool)
 
 
 def metrics_rollout(params: Params, horizon: Horizon, remat: bool = False, unroll: int = 1) -> Metrics:

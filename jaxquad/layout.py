@@ -1,0 +1,39 @@
+"""Batch-minor layout: a batch as trailing axes of every leaf, run without ``vmap``.
+
+Every core function takes components on the leading axes (a vector is (3,), a per-channel
+array (6, K)) and broadcasts over whatever trailing axes the parameters carry. Putting the
+batch last makes each component a contiguous (B,) row, so XLA fuses each step into loops
+over contiguous memory; ``vmap`` (batch first) gives the same numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad._pytree import replace
+from jaxquad.metrics import Metrics
+from jaxquad.params import Params
+
+
+def to_batch_minor(params: Params, in_axes: Any, size: int) -> Params:
+    """Move the batch axis of batched leaves (``in_axes`` 0) last; give shared leaves a
+    trailing axis of 1 so they broadcast; broadcast the mass to (size,) to fix the batch shape."""
+
+    def move(x: jax.Array, axis: int | None) -> jax.Array:
+        return x[..., None] if axis is None else jnp.moveaxis(x, axis, -1)
+
+    leaves = [move(x, a) for x, a in zip(jax.tree.leaves(params), _axes_leaves(in_axes), strict=True)]
+    out = jax.tree.unflatten(jax.tree.structure(params), leaves)
+    return replace(out, plant=replace(out.plant, m=jnp.broadcast_to(out.plant.m, (size,))))
+
+
+def metrics_to_batch_major(metrics: Metrics) -> Metrics:
+    """(..., B) leaves of a batch-minor run to (B, ...), as ``vmap`` returns them."""
+    return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), metrics)
+
+
+def _axes_leaves(in_axes: Any) -> list[int | None]:
+    return jax.tree.leaves(in_axes, is_leaf=lambda x: x is None)
