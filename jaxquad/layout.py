@@ -30,9 +30,10 @@ def to_batch_minor(params: Params, in_axes: Any, size: int) -> Params:
     return replace(out, plant=replace(out.plant, m=jnp.broadcast_to(out.plant.m, (size,))))
 
 
-def metrics_to_batch_major(metrics: Metrics) -> Metrics:
-    """(..., B) leaves of a batch-minor run to (B, ...), as ``vmap`` returns them."""
-    return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), metrics)
+def metrics_to_batch_major(metrics: Metrics, size: int) -> Metrics:
+    """(..., B) leaves of a batch-minor run to (B, ...), as ``vmap`` returns them (a leaf
+    that depends on shared parameters only, such as kappa, is broadcast to the batch)."""
+    return jax.tree.map(lambda x: jnp.moveaxis(jnp.broadcast_to(x, x.shape[:-1] + (size,)), -1, 0), metrics)
 
 
 def _axes_leaves(in_axes: Any) -> list[int | None]:

@@ -19,5 +19,5 @@ def test_batch_minor_layout_equals_vmap():
     by_vmap = jq.simulate_batch(batch, axes, horizon)
     with jax.numpy_rank_promotion("allow"):
         minor = jax.jit(lambda p: rollout.metrics_rollout(layout.to_batch_minor(p, axes, 3), horizon))(batch)
-    for a, b in zip(jax.tree.leaves(layout.metrics_to_batch_major(minor)), jax.tree.leaves(by_vmap), strict=True):
+    for a, b in zip(jax.tree.leaves(layout.metrics_to_batch_major(minor, 3)), jax.tree.leaves(by_vmap), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-14)
