@@ -41,6 +41,7 @@ def add_run_options(parser: argparse.ArgumentParser, dtype: str = "float64") -> 
     """Options shared by every command that builds parameters."""
     parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper (as printed)")
     parser.add_argument("--gains", type=Path, help="gains file (SPEC Section 9 TOML); default Table 2")
+    parser.add_argument("--disturbance", type=Path, help="disturbance file (TOML, see jaxquad.disturbance_io)")
     parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
     parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")
     parser.add_argument("--dtype", default=dtype, choices=("float32", "float64"), help=f"default {dtype}")
@@ -75,10 +76,13 @@ def build_params(args: argparse.Namespace, scenario: str):
     import jax.numpy as jnp
 
     import jaxquad as jq
+    from jaxquad.disturbance_io import load_disturbance
     from jaxquad.gains_io import load_gains
 
     gains = load_gains(args.gains, dtype=args.dtype) if args.gains else None
     params = jq.make(args.preset, scenario, args.dtype, gains=gains)
+    if args.disturbance:
+        params = jq.set_path(params, "disturbance", load_disturbance(args.disturbance, dtype=args.dtype))
     for text in args.overrides:
         path, value = parse_override(text)
         try:

@@ -48,3 +48,30 @@ def test_reproduce_writes_both_scenarios_under_both_presets(tmp_path):
         scenario = "A" if n <= 5 else "B"
         for preset in ("default", "paper"):
             assert list((tmp_path / "repro" / f"{scenario}_{preset}").glob(f"fig{n:02d}_*.png"))
+
+
+def test_simulate_replays_a_disturbance_file(tmp_path):
+    import jax.numpy as jnp
+
+    import jaxquad as jq
+    from jaxquad.disturbance_io import load_disturbance, save_disturbance
+
+    dist = jq.disturbance.make(step_amp=[0.5, 0, 2.0, 0, 1.0, 0], step_onset=0.5, sin_amp=0.2, sin_omega=3.0)
+    save_disturbance(dist, tmp_path / "d.toml", header="test")
+    loaded = load_disturbance(tmp_path / "d.toml")
+    for a, b in zip(jax_leaves(loaded), jax_leaves(dist), strict=True):
+        np.testing.assert_array_equal(a, b)
+    run = _jaxquad("simulate", "--scenario", "A", "--T", "1", "--disturbance", "d.toml", "--out", "r", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    data = np.load(tmp_path / "r" / "trajectory.npz")
+    expected = jq.disturbance.evaluate(dist, jnp.asarray(1.0))
+    np.testing.assert_allclose(data["d"][-1], expected, rtol=1e-12)
+    (tmp_path / "bad.toml").write_text("offset = [1, 2]\n")
+    bad = _jaxquad("simulate", "--scenario", "A", "--disturbance", "bad.toml", "--out", "x", cwd=tmp_path)
+    assert bad.returncode == 2 and "offset" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+
+
+def jax_leaves(tree):
+    import jax
+
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
