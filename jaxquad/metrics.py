@@ -19,6 +19,7 @@ from jaxquad.closed_loop import Outputs, State
 from jaxquad.params import Gains, Params
 
 LIMIT_NAMES = ("thrust", "tilt", "uz", "torque")
+SMOOTH_POWER = 8  # p of the late-window p-norm: within (1/n)^(1/p) of the max, differentiable
 
 
 @pytree_dataclass
@@ -31,6 +32,11 @@ class Accumulator:
     yaw_max: jax.Array
     pos_ultimate: jax.Array
     yaw_ultimate: jax.Array
+    late_pos_sq: jax.Array  # sum of |e_p|^2 over the ultimate window
+    late_pos_p: jax.Array  # sum of |e_p|^SMOOTH_POWER over the ultimate window
+    late_count: jax.Array  # samples in the ultimate window
+    du_pos_sq: jax.Array  # sum of |du_pos|^2 (N^2)
+    du_att_sq: jax.Array  # sum of |du_att|^2 ((N m)^2)
     any_limit: jax.Array  # count of samples where any limit acts
     limits: jax.Array  # (4,) counts per limit, LIMIT_NAMES
     nu_pos: jax.Array  # max |du_pos| (N)
@@ -43,7 +49,10 @@ class Accumulator:
 
 @pytree_dataclass
 class Metrics:
-    """SPEC Section 8 metrics of one run (names as in the spec), plus the per-limit shares."""
+    """SPEC Section 8 metrics of one run (names as in the spec), plus the per-limit shares and
+    smooth quantities for gradient-based tuning and attacks: the RMS error over the ultimate
+    window, its SMOOTH_POWER-norm (a smooth lower bound of pos_ultimate), and the RMS of
+    du_pos and du_att (how hard the saturations bite)."""
 
     pos_rmse: jax.Array
     yaw_rmse: jax.Array
@@ -51,6 +60,10 @@ class Metrics:
     yaw_ultimate: jax.Array
     pos_max: jax.Array
     yaw_max: jax.Array
+    pos_rmse_late: jax.Array
+    pos_ultimate_smooth: jax.Array
+    du_pos_rms: jax.Array
+    du_att_rms: jax.Array
     sat_fraction: jax.Array
     thrust_sat_fraction: jax.Array
     tilt_sat_fraction: jax.Array
@@ -77,6 +90,12 @@ def safe_sqrt(x: jax.Array) -> jax.Array:
     """sqrt(x) for x >= 0 with a finite (zero) gradient at x = 0."""
     positive = x > 0
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
+def _safe_root(x: jax.Array, p: int) -> jax.Array:
+    """x^(1/p) for x >= 0 with a finite (zero) gradient at x = 0."""
+    positive = x > 0
+    return jnp.where(positive, jnp.where(positive, x, 1.0) ** (1.0 / p), 0.0)
 
 
 def safe_norm(x: jax.Array) -> jax.Array:
@@ -123,7 +142,7 @@ def empty(dtype: jnp.dtype, batch_shape: tuple[int, ...] = ()) -> Accumulator:
     zero = jnp.zeros(batch_shape, dtype)
     return Accumulator(
         pos_sq=zero, yaw_sq=zero, pos_max=zero, yaw_max=zero, pos_ultimate=zero, yaw_ultimate=zero,
-        any_limit=zero, limits=jnp.zeros((4, *batch_shape), dtype), nu_pos=zero,
+        late_pos_sq=zero, late_pos_p=zero, late_count=zero, du_pos_sq=zero, du_att_sq=zero, any_limit=zero, limits=jnp.zeros((4, *batch_shape), dtype), nu_pos=zero,
         nu_att=jnp.zeros((3, *batch_shape), dtype), V0=zero, V_max=zero, V_final=zero,
         C_required=jnp.full((2, *batch_shape), -jnp.inf, dtype),
     )  # fmt: skip
@@ -157,6 +176,11 @@ def update(
         yaw_max=jnp.maximum(acc.yaw_max, e_yaw),
         pos_ultimate=jnp.where(in_window, jnp.maximum(acc.pos_ultimate, e_pos), acc.pos_ultimate),
         yaw_ultimate=jnp.where(in_window, jnp.maximum(acc.yaw_ultimate, e_yaw), acc.yaw_ultimate),
+        late_pos_sq=acc.late_pos_sq + jnp.where(in_window, e_pos**2, 0.0),
+        late_pos_p=acc.late_pos_p + jnp.where(in_window, e_pos**SMOOTH_POWER, 0.0),
+        late_count=acc.late_count + in_window.astype(dtype),
+        du_pos_sq=acc.du_pos_sq + jnp.sum(sat.du**2, axis=0),
+        du_att_sq=acc.du_att_sq + jnp.sum(out.attitude.du**2, axis=0),
         any_limit=acc.any_limit + jnp.max(flags, axis=0),
         limits=acc.limits + flags,
         nu_pos=jnp.maximum(acc.nu_pos, safe_norm(sat.du)),
@@ -177,6 +201,7 @@ def finalize(acc: Accumulator, params: Params, n_steps: int, blowup: jax.Array) 
     kappas = rates(params.gains)
     C = bound_constant(params, acc.nu_pos, acc.nu_att)
     shares = acc.limits / n
+    late = jnp.maximum(acc.late_count, 1.0)
     return Metrics(
         pos_rmse=safe_sqrt(acc.pos_sq / n),
         yaw_rmse=safe_sqrt(acc.yaw_sq / n),
@@ -184,6 +209,10 @@ def finalize(acc: Accumulator, params: Params, n_steps: int, blowup: jax.Array) 
         yaw_ultimate=acc.yaw_ultimate,
         pos_max=acc.pos_max,
         yaw_max=acc.yaw_max,
+        pos_rmse_late=safe_sqrt(acc.late_pos_sq / late),
+        pos_ultimate_smooth=_safe_root(acc.late_pos_p / late, SMOOTH_POWER),
+        du_pos_rms=safe_sqrt(acc.du_pos_sq / n),
+        du_att_rms=safe_sqrt(acc.du_att_sq / n),
         sat_fraction=acc.any_limit / n,
         thrust_sat_fraction=shares[0],
         tilt_sat_fraction=shares[1],
