@@ -142,7 +142,8 @@ def empty(dtype: jnp.dtype, batch_shape: tuple[int, ...] = ()) -> Accumulator:
     zero = jnp.zeros(batch_shape, dtype)
     return Accumulator(
         pos_sq=zero, yaw_sq=zero, pos_max=zero, yaw_max=zero, pos_ultimate=zero, yaw_ultimate=zero,
-        late_pos_sq=zero, late_pos_p=zero, late_count=zero, du_pos_sq=zero, du_att_sq=zero, any_limit=zero, limits=jnp.zeros((4, *batch_shape), dtype), nu_pos=zero,
+        late_pos_sq=zero, late_pos_p=zero, late_count=zero, du_pos_sq=zero, du_att_sq=zero, any_limit=zero,
+        limits=jnp.zeros((4, *batch_shape), dtype), nu_pos=zero,
         nu_att=jnp.zeros((3, *batch_shape), dtype), V0=zero, V_max=zero, V_final=zero,
         C_required=jnp.full((2, *batch_shape), -jnp.inf, dtype),
     )  # fmt: skip
