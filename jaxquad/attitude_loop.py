@@ -4,9 +4,8 @@ auxiliary system, sliding-mode torques, torque clip, and adaptive estimates bhat
 from __future__ import annotations
 
 import jax
-import jax.numpy as jnp
 
-from jaxquad import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad import adaptive_law, auxiliary, fastmath, observer, sliding_mode
 from jaxquad._broadcast import stack
 from jaxquad._pytree import pytree_dataclass
 from jaxquad.adaptive_law import EstimateBounds
@@ -52,9 +51,9 @@ class AttitudeOutput:
 
 def desired_attitude(u_pos: jax.Array, psi_d: jax.Array) -> jax.Array:
     """(30): (phi_c, theta_c, psi_d) (rad) from the saturated virtual input u_pos (u_z > 0)."""
-    c, s = jnp.cos(psi_d), jnp.sin(psi_d)
-    theta = jnp.arctan((u_pos[0] * c + u_pos[1] * s) / u_pos[2])
-    phi = jnp.arctan(jnp.cos(theta) * (u_pos[0] * s - u_pos[1] * c) / u_pos[2])
+    s, c = fastmath.sincos(psi_d)
+    theta = fastmath.arctan((u_pos[0] * c + u_pos[1] * s) / u_pos[2])
+    phi = fastmath.arctan(fastmath.cos(theta) * (u_pos[0] * s - u_pos[1] * c) / u_pos[2])
     return stack([phi, theta, psi_d])
 
 

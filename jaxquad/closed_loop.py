@@ -1,8 +1,11 @@
 """The closed loop as one continuous ODE (SPEC Section 7): plant, both loops, command filter.
 
 ``derivative(t, state, params)`` returns the 40-state derivative and the controller's signals
-at that instant; ``init`` gives the initial state of SPEC Section 7; ``clip_estimates`` is the
-post-step clip of the projected estimates.
+at that instant. It is ``field(state, exogenous(t, params), params)``: the signals that depend
+on time alone (the reference and the disturbance, Sections 2-3) are computed apart, so a rollout
+evaluates them once per instant for a whole batch instead of once per sample and RK4 stage.
+``init`` gives the initial state of SPEC Section 7; ``clip_estimates`` is the post-step clip of
+the projected estimates.
 """
 
 from __future__ import annotations
@@ -55,10 +58,28 @@ def _position_loop(
     )  # fmt: skip
 
 
+@pytree_dataclass
+class Exogenous:
+    """The signals at one instant that depend on time only: the reference and the disturbance d (6,)."""
+
+    ref: RefSample
+    d: jax.Array
+
+
+def exogenous(t: jax.Array, params: Params) -> Exogenous:
+    """The reference (SPEC Section 2) and the disturbance (Section 3) at time t (s)."""
+    return Exogenous(ref=params.reference(t), d=disturbance.evaluate(params.disturbance, t))
+
+
 def derivative(t: jax.Array, state: State, params: Params) -> tuple[State, Outputs]:
     """The closed-loop vector field at time t (s) and the signals that produce it."""
+    return field(state, exogenous(t, params), params)
+
+
+def field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]:
+    """The closed-loop vector field for the time-only signals ``exo``, and the signals that produce it."""
     on = params.switches
-    ref = params.reference(t)
+    ref, d = exo.ref, exo.d
     g = params.plant.g
     position_dot, pos = _position_loop(state.position, state.plant, ref, params)
     alpha = attitude_loop.desired_attitude(pos.sat.u, ref.psi)
@@ -68,7 +89,6 @@ def derivative(t: jax.Array, state: State, params: Params) -> tuple[State, Outpu
         state.attitude, state.plant, xi_d, params.gains.attitude, params.limits, params.bounds,
         params.nominal.J, on.do, on.aux, on.adapt,
     )  # fmt: skip
-    d = disturbance.evaluate(params.disturbance, t)
     plant_dot = plant.derivative(state.plant, pos.sat.thrust, att.u, d, params.plant)
     b_true = params.plant.l / params.plant.J
     d_lumped = jnp.concatenate(

@@ -1,7 +1,13 @@
-"""Validated, compiled entry points: one run, its trajectory, or a batch through ``vmap``.
+"""Validated, compiled entry points: one run, its trajectory, or a batch.
 
 Parameters are call-time arguments, so new values (masses, gains, amplitudes) never
 recompile; only the static horizon, ``save_every`` and the pytree structure do.
+
+A batch runs in the batch-minor layout (:mod:`jaxquad.layout`: the batch is the trailing,
+contiguous axis of every array, no ``vmap``), which gives the numbers ``vmap`` gives at several
+times its speed (benchmarks/RESULTS.md). When JAX sees several devices (on a CPU, start Python
+with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` for N cores), a batch whose size
+they divide is split over them, each device running its share on its own core.
 """
 
 from __future__ import annotations
@@ -12,7 +18,9 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from jaxquad import layout
 from jaxquad.metrics import Metrics
 from jaxquad.params import Params
 from jaxquad.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
@@ -24,10 +32,22 @@ _metrics = jax.jit(metrics_rollout, static_argnames=("horizon", "remat", "unroll
 _trajectory = jax.jit(trajectory_rollout, static_argnames=("horizon", "save_every"))
 
 
-@partial(jax.jit, static_argnames=("in_axes", "horizon", "remat", "unroll"))
-def _batch(params: Params, in_axes: Any, horizon: Horizon, remat: bool, unroll: int) -> Metrics:
+@partial(jax.jit, static_argnames=("in_axes", "horizon", "unroll"))
+def _batch(params: Params, in_axes: Any, horizon: Horizon, unroll: int) -> Metrics:
     axes = jax.tree.unflatten(jax.tree.structure(params), in_axes)
-    return jax.vmap(partial(metrics_rollout, horizon=horizon, remat=remat, unroll=unroll), in_axes=(axes,))(params)
+    size = batch_size(params, axes)
+    with jax.numpy_rank_promotion("allow"):  # shared (..., 1) leaves broadcast against (..., B)
+        minor = layout.to_batch_minor(params, axes, size)
+        return layout.metrics_to_batch_major(metrics_rollout(minor, horizon, unroll=unroll), size)
+
+
+def batch_size(params: Params, in_axes: Any) -> int:
+    """The common length of the batched leaves' batch axis (1 when none is batched)."""
+    pairs = zip(jax.tree.leaves(params), layout.axes_leaves(in_axes), strict=True)
+    sizes = {x.shape[a] for x, a in pairs if a is not None}
+    if len(sizes) > 1:
+        raise ValueError(f"in_axes: the batched leaves have leading axes of different lengths {sorted(sizes)}")
+    return sizes.pop() if sizes else 1
 
 
 def simulate(params: Params, horizon: Horizon = DEFAULT_HORIZON, save_every: int = 10) -> tuple[Metrics, Trajectory]:
@@ -46,8 +66,30 @@ def simulate_metrics(params: Params, horizon: Horizon = DEFAULT_HORIZON) -> Metr
 def simulate_batch(params: Params, in_axes: Any, horizon: Horizon = DEFAULT_HORIZON, unroll: int = 1) -> Metrics:
     """Metrics of a batch: ``in_axes`` mirrors ``params`` (0 for batched leaves, None for shared)."""
     check_params(params)
-    flat_axes = tuple(jax.tree.leaves(in_axes, is_leaf=lambda x: x is None))
-    return _batch(params, flat_axes, horizon, False, unroll)
+    flat_axes = tuple(layout.axes_leaves(in_axes))
+    if unroll < 1:
+        raise ValueError(f"unroll = {unroll!r}: must be a positive integer")
+    return _batch(_spread(params, flat_axes), flat_axes, horizon, unroll)
+
+
+def _spread(params: Params, flat_axes: tuple[int | None, ...]) -> Params:
+    """Concrete parameters split over the devices along the batch (shared leaves replicated),
+    when there are several devices and they divide the batch; anything else as it is."""
+    devices = jax.devices()
+    leaves = jax.tree.leaves(params)
+    batched = [x for x, a in zip(leaves, flat_axes, strict=True) if a is not None]
+    if len(devices) < 2 or not batched or any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return params
+    if any(a not in (None, 0) for a in flat_axes) or batched[0].shape[0] % len(devices):
+        return params
+    mesh = Mesh(np.asarray(devices), ("batch",))
+
+    def put(x: Any, axis: int | None) -> jax.Array:
+        return jax.device_put(
+            jnp.asarray(x), NamedSharding(mesh, PartitionSpec() if axis is None else PartitionSpec("batch"))
+        )
+
+    return jax.tree.unflatten(jax.tree.structure(params), [put(x, a) for x, a in zip(leaves, flat_axes, strict=True)])
 
 
 def stack(samples: list[Params]) -> tuple[Params, Params]:

@@ -43,7 +43,7 @@ def evaluate(dist: Disturbance, t: jax.Array) -> jax.Array:
     heaviside = jnp.where(positive, s * s * (3.0 - 2.0 * s), (t >= dist.step_onset).astype(t.dtype))
     d = dist.offset + jnp.sum(dist.step_amp * heaviside, axis=1)
     d = d + jnp.sum(dist.sin_amp * jnp.sin(dist.sin_omega * t + dist.sin_phase), axis=1)
-    n_segments = dist.pwc_values.shape[-1]
+    n_segments = dist.pwc_values.shape[1]
     if n_segments:
         index = jnp.clip(jnp.floor(t / dist.pwc_duration), 0, n_segments - 1).astype(jnp.int32)
         one_hot = jax.nn.one_hot(index, n_segments, dtype=t.dtype)

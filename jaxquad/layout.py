@@ -25,7 +25,7 @@ def to_batch_minor(params: Params, in_axes: Any, size: int) -> Params:
     def move(x: jax.Array, axis: int | None) -> jax.Array:
         return x[..., None] if axis is None else jnp.moveaxis(x, axis, -1)
 
-    leaves = [move(x, a) for x, a in zip(jax.tree.leaves(params), _axes_leaves(in_axes), strict=True)]
+    leaves = [move(x, a) for x, a in zip(jax.tree.leaves(params), axes_leaves(in_axes), strict=True)]
     out = jax.tree.unflatten(jax.tree.structure(params), leaves)
     return replace(out, plant=replace(out.plant, m=jnp.broadcast_to(out.plant.m, (size,))))
 
@@ -36,5 +36,6 @@ def metrics_to_batch_major(metrics: Metrics, size: int) -> Metrics:
     return jax.tree.map(lambda x: jnp.moveaxis(jnp.broadcast_to(x, x.shape[:-1] + (size,)), -1, 0), metrics)
 
 
-def _axes_leaves(in_axes: Any) -> list[int | None]:
+def axes_leaves(in_axes: Any) -> list[int | None]:
+    """The leaves of an ``in_axes`` pytree (0 or None), None included."""
     return jax.tree.leaves(in_axes, is_leaf=lambda x: x is None)

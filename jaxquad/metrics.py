@@ -13,7 +13,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxquad._broadcast import stack
+from jaxquad._broadcast import component_max, component_sum, stack
 from jaxquad._pytree import pytree_dataclass
 from jaxquad.closed_loop import Outputs, State
 from jaxquad.params import Gains, Params
@@ -100,7 +100,7 @@ def _safe_root(x: jax.Array, p: int) -> jax.Array:
 
 def safe_norm(x: jax.Array) -> jax.Array:
     """|x| with a finite gradient at x = 0."""
-    return safe_sqrt(jnp.sum(x**2, axis=0))
+    return safe_sqrt(component_sum(x**2))
 
 
 def lyapunov(state: State, out: Outputs, params: Params) -> tuple[jax.Array, jax.Array]:
@@ -111,12 +111,12 @@ def lyapunov(state: State, out: Outputs, params: Params) -> tuple[jax.Array, jax
     d_att = out.d_lumped[3:] - out.attitude.dhat
     g_err = 1.0 / plant.m - pos.ghat
     b_err = plant.l / plant.J - att.bhat
-    v_pos = 0.5 * jnp.sum(out.position.sigma**2 + pos.beta1**2 + pos.beta2**2 + d_pos**2, axis=0)
+    v_pos = 0.5 * component_sum(out.position.sigma**2 + pos.beta1**2 + pos.beta2**2 + d_pos**2)
     v_pos = v_pos + g_err**2 / (2.0 * gains.position.gamma)
     v_att = 0.5 * (out.attitude.sigma**2 + att.beta3**2 + att.beta4**2 + d_att**2) + b_err**2 / (
         2.0 * gains.attitude.gamma
     )
-    return v_pos, jnp.sum(v_att, axis=0)
+    return v_pos, component_sum(v_att)
 
 
 def rates(gains: Gains) -> jax.Array:
@@ -180,9 +180,9 @@ def update(
         late_pos_sq=acc.late_pos_sq + jnp.where(in_window, e_pos**2, 0.0),
         late_pos_p=acc.late_pos_p + jnp.where(in_window, e_pos**SMOOTH_POWER, 0.0),
         late_count=acc.late_count + in_window.astype(dtype),
-        du_pos_sq=acc.du_pos_sq + jnp.sum(sat.du**2, axis=0),
-        du_att_sq=acc.du_att_sq + jnp.sum(out.attitude.du**2, axis=0),
-        any_limit=acc.any_limit + jnp.max(flags, axis=0),
+        du_pos_sq=acc.du_pos_sq + component_sum(sat.du**2),
+        du_att_sq=acc.du_att_sq + component_sum(out.attitude.du**2),
+        any_limit=acc.any_limit + component_max(flags),
         limits=acc.limits + flags,
         nu_pos=jnp.maximum(acc.nu_pos, safe_norm(sat.du)),
         nu_att=jnp.maximum(acc.nu_att, jnp.abs(out.attitude.du)),

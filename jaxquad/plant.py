@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxquad import fastmath
 from jaxquad._broadcast import stack
 from jaxquad._pytree import pytree_dataclass
 
@@ -32,8 +33,11 @@ class PlantState:
 
 def thrust_direction(eta: jax.Array) -> jax.Array:
     """R(eta) e3 of (1): the body z axis in the world frame (dimensionless, (3,))."""
-    sphi, stheta, spsi = jnp.sin(eta[0]), jnp.sin(eta[1]), jnp.sin(eta[2])
-    cphi, ctheta, cpsi = jnp.cos(eta[0]), jnp.cos(eta[1]), jnp.cos(eta[2])
+    (sphi, cphi), (stheta, ctheta), (spsi, cpsi) = (
+        fastmath.sincos(eta[0]),
+        fastmath.sincos(eta[1]),
+        fastmath.sincos(eta[2]),
+    )
     return stack([cphi * stheta * cpsi + sphi * spsi, cphi * stheta * spsi - sphi * cpsi, cphi * ctheta])
 
 

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad._broadcast import component_sum
 from jaxquad._pytree import pytree_dataclass
 from jaxquad.adaptive_law import EstimateBounds
 from jaxquad.plant import PlantState
@@ -77,7 +78,7 @@ def control(
     )  # fmt: skip
     sat = saturate_virtual_input(U, limits)
     ghat_rate = adaptive_law.rate(
-        state.ghat, jnp.sum(sigma * sat.u, axis=0), jnp.sum(state.beta2 * sat.du, axis=0), gains.gamma, gains.o,
+        state.ghat, component_sum(sigma * sat.u), component_sum(state.beta2 * sat.du), gains.gamma, gains.o,
         bounds.ghat_min, bounds.ghat_max,
     )  # fmt: skip
     state_dot = PositionState(

@@ -13,7 +13,9 @@ NaN and never affects other samples of a batch.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import operator
 from functools import partial
 
 import jax
@@ -21,8 +23,8 @@ import jax.numpy as jnp
 
 from jaxquad import closed_loop, metrics
 from jaxquad._pytree import pytree_dataclass
-from jaxquad.closed_loop import Outputs, State
-from jaxquad.integrator import rk4_step
+from jaxquad.closed_loop import Exogenous, Outputs, State
+from jaxquad.integrator import rk4_step_inputs
 from jaxquad.metrics import Accumulator, Metrics
 from jaxquad.params import Params
 from jaxquad.validation import check_horizon
@@ -54,27 +56,74 @@ class Trajectory:
     V_att: jax.Array
 
 
-Carry = tuple[State, Accumulator, jax.Array]
+StageInputs = tuple[Exogenous, Exogenous, Exogenous]
+Carry = tuple[jax.Array, Accumulator, jax.Array, StageInputs]  # flat state (see _Flat), metrics, frozen, inputs
+
+
+@dataclasses.dataclass(frozen=True)
+class _Flat:
+    """The 40 states as one array of shape (40, *batch), in the order of ``State``'s leaves.
+
+    RK4 works on this array: each stage's slope is one concatenation, which XLA stores once,
+    whereas a slope split over 14 leaves is recomputed inside every fusion that reads it."""
+
+    treedef: jax.tree_util.PyTreeDef
+    components: tuple[tuple[int, ...], ...]
+    batch: tuple[int, ...]
+
+    def ravel(self, state: State) -> jax.Array:
+        rows = [
+            jnp.broadcast_to(x, c + self.batch).reshape((-1, *self.batch))
+            for x, c in zip(jax.tree.leaves(state), self.components, strict=True)
+        ]
+        return jnp.concatenate(rows)
+
+    def unravel(self, x: jax.Array) -> State:
+        sizes = [math.prod(c) for c in self.components]
+        starts = [sum(sizes[:i]) for i in range(len(sizes))]
+        return jax.tree.unflatten(
+            self.treedef,
+            [x[a : a + n].reshape(c + self.batch) for a, n, c in zip(starts, sizes, self.components, strict=True)],
+        )
+
+
+def _flat(params: Params) -> _Flat:
+    """The flat layout of the state for these parameters (batch shape: that of the mass)."""
+    batch = params.plant.m.shape
+    leaves, treedef = jax.tree.flatten(jax.eval_shape(closed_loop.init, params))
+    return _Flat(treedef, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
+
+
+def _stage_inputs(params: Params, horizon: Horizon, k: jax.Array) -> StageInputs:
+    """The reference and disturbance at the RK4 stage times t_k, t_k + dt/2, t_k + dt of step k."""
+    t = k.astype(params.plant.m.dtype) * horizon.dt
+    return tuple(closed_loop.exogenous(s, params) for s in (t, t + 0.5 * horizon.dt, t + horizon.dt))
 
 
 def _step(params: Params, horizon: Horizon, carry: Carry, k: jax.Array) -> tuple[Carry, None]:
-    """One RK4 step from sample k, adding sample k to the metrics."""
-    state, acc, frozen = carry
-    dtype = acc.pos_sq.dtype
-    new, out = rk4_step(partial(closed_loop.derivative, params=params), k.astype(dtype) * horizon.dt, horizon.dt, state)
-    acc = metrics.update(acc, k, state, out, params, horizon.n_steps, horizon.dt)
-    new = closed_loop.clip_estimates(new, params)
-    batch = frozen.ndim  # trailing batch axes (0 inside vmap)
+    """One RK4 step from sample k, adding sample k to the metrics.
 
-    def per_sample(reduce, x):
-        return reduce(x, axis=tuple(range(x.ndim - batch)))
+    The stage inputs of step k arrive in the carry and those of step k + 1 leave in it: they
+    depend on time only, so they are computed once per step for the whole batch, and the carry
+    makes XLA store them rather than fuse (and so repeat) them into every sample's arithmetic."""
+    x, acc, frozen, inputs = carry
+    flat = _flat(params)
 
-    leaves = jax.tree.leaves(new)
-    finite = jnp.all(jnp.stack([per_sample(jnp.all, jnp.isfinite(x)) for x in leaves]), axis=0)
-    largest = jnp.max(jnp.stack([per_sample(jnp.max, jnp.abs(x)) for x in leaves]), axis=0)
-    frozen = frozen | ~finite | (largest > params.thresholds.blowup)
-    new = jax.tree.map(lambda old, x: jnp.where(frozen, old, x), state, new)
-    return (new, acc, frozen), None
+    def field(exo: Exogenous, y: jax.Array) -> tuple[jax.Array, Outputs]:
+        slope, out = closed_loop.field(flat.unravel(y), exo, params)
+        return flat.ravel(slope), out
+
+    new, out = rk4_step_inputs(field, inputs, horizon.dt, x)
+    acc = metrics.update(acc, k, flat.unravel(x), out, params, horizon.n_steps, horizon.dt)
+    new = flat.ravel(closed_loop.clip_estimates(flat.unravel(new), params))
+    frozen = frozen | ~_within(new, params.thresholds.blowup)
+    return (jnp.where(frozen, x, new), acc, frozen, _stage_inputs(params, horizon, k + 1)), None
+
+
+def _within(x: jax.Array, blowup: jax.Array) -> jax.Array:
+    """Per sample: every state finite and at most ``blowup`` in magnitude (|x| <= blowup is false
+    for NaN and inf), as elementwise ANDs over the 40 rows, which XLA fuses into one loop."""
+    return functools.reduce(operator.and_, list(jnp.abs(x) <= blowup))
 
 
 def _steps(params: Params, horizon: Horizon, carry: Carry, ks: jax.Array, remat: bool, unroll: int) -> Carry:
@@ -91,25 +140,28 @@ def _chunk_size(n_steps: int) -> int:
 
 
 def _final_sample(params: Params, horizon: Horizon, carry: Carry) -> tuple[Metrics, State]:
-    state, acc, frozen = carry
+    x, acc, frozen, inputs = carry
+    state = _flat(params).unravel(x)
     n = horizon.n_steps
-    dtype = acc.pos_sq.dtype
-    _, out = closed_loop.derivative(jnp.asarray(n, dtype) * horizon.dt, state, params)
+    _, out = closed_loop.field(state, inputs[0], params)  # the signals at t_N = N dt
     acc = metrics.update(acc, jnp.asarray(n), state, out, params, n, horizon.dt)
     return metrics.finalize(acc, params, n, frozen), state
 
 
-def _initial_carry(params: Params) -> Carry:
-    """Initial state, empty metrics and the frozen flags; the batch shape is that of the mass."""
+def _initial_carry(params: Params, horizon: Horizon) -> Carry:
+    """Initial state, empty metrics, the frozen flags and the stage inputs of step 0; the batch
+    shape is that of the mass."""
     m = params.plant.m
-    return closed_loop.init(params), metrics.empty(m.dtype, m.shape), jnp.zeros(m.shape, bool)
+    inputs = _stage_inputs(params, horizon, jnp.asarray(0))
+    x = _flat(params).ravel(closed_loop.init(params))
+    return x, metrics.empty(m.dtype, m.shape), jnp.zeros(m.shape, bool), inputs
 
 
 def metrics_rollout(params: Params, horizon: Horizon, remat: bool = False, unroll: int = 1) -> Metrics:
     """Metrics of one run. With ``remat``, steps are rematerialised in two nested levels
     (chunks of about sqrt(N) steps), so a gradient stores O(sqrt N) states."""
     n = horizon.n_steps
-    carry = _initial_carry(params)
+    carry = _initial_carry(params, horizon)
     if remat:
         size = _chunk_size(n)
         ks = jnp.arange(n).reshape(n // size, size)
@@ -135,10 +187,10 @@ def trajectory_rollout(params: Params, horizon: Horizon, save_every: int = 10) -
     ks = jnp.arange(n).reshape(n // save_every, save_every)
 
     def chunk(carry: Carry, row: jax.Array):
-        record = _record(params, horizon, row[0], carry[0])
+        record = _record(params, horizon, row[0], _flat(params).unravel(carry[0]))
         return _steps(params, horizon, carry, row, False, 1), record
 
-    carry, records = jax.lax.scan(chunk, _initial_carry(params), ks)
+    carry, records = jax.lax.scan(chunk, _initial_carry(params, horizon), ks)
     result, final_state = _final_sample(params, horizon, carry)
     last = _record(params, horizon, jnp.asarray(n), final_state)
     joined = jax.tree.map(lambda series, x: jnp.concatenate([series, x[None]]), records, last)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxquad._broadcast import component_any, component_sum
 from jaxquad._pytree import pytree_dataclass
 
 
@@ -41,7 +42,7 @@ def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
     the thrust |Ubar| clipped to [thrust_min, thrust_max] (30), du_pos clipped to nu_pos (17)."""
     uz_bar = jnp.maximum(U[2], limits.uz_min)
     horizontal = U[:2]
-    norm_sq = jnp.sum(horizontal**2, axis=0)
+    norm_sq = component_sum(horizontal**2)
     nonzero = norm_sq > 0
     norm = jnp.sqrt(jnp.where(nonzero, norm_sq, 1.0))  # guarded: no NaN in value or gradient
     no_cap = limits.tilt_max >= jnp.pi / 2
@@ -49,7 +50,7 @@ def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
     tilt_capped = nonzero & ~no_cap & (norm > capacity)
     scale = jnp.where(tilt_capped, capacity / norm, 1.0)
     u_bar = jnp.concatenate([horizontal * scale, uz_bar[None]])
-    thrust_bar = jnp.sqrt(jnp.sum(u_bar**2, axis=0))
+    thrust_bar = jnp.sqrt(component_sum(u_bar**2))
     thrust = jnp.clip(thrust_bar, limits.thrust_min, limits.thrust_max)
     u = (thrust / thrust_bar) * u_bar
     return VirtualInput(
@@ -66,5 +67,5 @@ def saturate_torque(U: jax.Array, limits: Limits) -> tuple[jax.Array, jax.Array,
     """SPEC Section 5: u_att = clip(U_att, tau_min, tau_max), du_att clipped to nu_att;
     returns (u_att, du_att, any torque clipped)."""
     u = jnp.clip(U, limits.tau_min, limits.tau_max)
-    clipped = jnp.any((U > limits.tau_max) | (U < limits.tau_min), axis=0)
+    clipped = component_any((U > limits.tau_max) | (U < limits.tau_min))
     return u, jnp.clip(u - U, -limits.nu_att, limits.nu_att), clipped

@@ -60,7 +60,7 @@ def test_jit_equals_eager_on_a_few_steps():
 def test_python_loop_of_steps_equals_the_scan():
     p = jq.make("default", "A")
     horizon = jq.Horizon(0.05, 1e-3)
-    carry = rollout._initial_carry(p)
+    carry = rollout._initial_carry(p, horizon)
     step = jax.jit(partial(rollout._step, p, horizon))
     for k in range(horizon.n_steps):
         carry, _ = step(carry, jnp.asarray(k))

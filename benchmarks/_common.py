@@ -1,0 +1,104 @@
+"""Shared set-up of the benchmark scripts: the machine, a Monte Carlo-like batch, timing.
+
+Every script calls :func:`use_host_devices` before importing JAX, so that a batch is split over
+the cores as ``jq.simulate_batch`` does when JAX sees several CPU devices.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+import resource
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+
+def use_host_devices(n: int | None = None) -> int:
+    """Ask XLA for ``n`` CPU devices (default: one per core); call before importing JAX."""
+    n = n or os.cpu_count() or 1
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+    return n
+
+
+def machine() -> dict[str, Any]:
+    """What the numbers were measured on, and under which load."""
+    import jax
+
+    model = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "load_average": os.getloadavg(),
+        "python": sys.version.split()[0],
+        "jax": jax.__version__,
+        "devices": len(jax.devices()),
+        "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
+        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+    }
+
+
+def print_machine(info: dict[str, Any]) -> None:
+    load = ", ".join(f"{x:.2f}" for x in info["load_average"])
+    print(f"# {info['date']}  {info['cpu']}, {info['cores']} cores, {info['devices']} JAX devices, load {load}")
+    print(f"# python {info['python']}, jax {info['jax']}; command: {info['command']}")
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far (MiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def monte_carlo_batch(size: int, dtype: str = "float32", scenario: str = "A", seed: int = 0):
+    """``size`` runs of the default preset with sampled mass (+-20 %), inertia (+-20 %) and
+    disturbance step amplitudes (x U(0.5, 1.5)): (params, in_axes) for ``jq.simulate_batch``."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxquad as jq
+
+    rng = np.random.default_rng(seed)
+    base = jq.make("default", scenario, dtype)
+    samples = {
+        "plant.m": np.asarray(base.plant.m) * rng.uniform(0.8, 1.2, size),
+        "plant.J": np.asarray(base.plant.J) * rng.uniform(0.8, 1.2, (size, 3)),
+        "disturbance.step_amp": np.asarray(base.disturbance.step_amp) * rng.uniform(0.5, 1.5, (size, 6, 1)),
+    }
+    params, axes = base, jax.tree.map(lambda _: None, base)
+    for path, values in samples.items():
+        params = jq.set_path(params, path, jnp.asarray(values, dtype))
+        axes = jq.set_path(axes, path, 0)
+    return params, axes
+
+
+def timed(fn: Callable[[], Any], repeats: int = 3) -> tuple[float, float, Any]:
+    """(first call, best of ``repeats`` later calls, result): first - best is the compile time."""
+    import jax
+
+    start = time.perf_counter()
+    result = jax.block_until_ready(fn())
+    first = time.perf_counter() - start
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = jax.block_until_ready(fn())
+        best = min(best, time.perf_counter() - start)
+    return first, best, result
+
+
+def table(headers: list[str], rows: list[list[Any]]) -> str:
+    """A Markdown table."""
+    lines = ["| " + " | ".join(headers) + " |", "|" + " --- |" * len(headers)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)

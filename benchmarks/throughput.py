@@ -1,0 +1,65 @@
+"""Throughput of the metrics-only rollout (``jq.simulate_batch``): sample-steps per second.
+
+    python benchmarks/throughput.py [--quick] [--json FILE] [--devices N] [--T SECONDS]
+
+For each dtype (float32, float64) and batch size (1, 64, 1024, 4096, 16384): the compile time
+(first call minus a later one), the best run time of ``--repeats`` calls, sample-steps/s =
+batch * steps / run time, and the peak resident memory of the process after that size. The
+batch is Monte Carlo-like (mass, inertia and disturbance amplitudes sampled per run). By default
+the batch is split over one JAX CPU device per core (``--devices 1`` to compare with a single
+device). ``--json`` writes {dtype: {batch: sample-steps/s}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _common  # noqa: E402
+
+BATCHES = (1, 64, 1024, 4096, 16384)
+HEADERS = ["dtype", "batch", "compile (s)", "run (s)", "sample-steps/s", "peak RSS (MiB)"]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="batches 1, 1024, 4096 and a 0.5 s horizon")
+    parser.add_argument("--json", type=Path, help="write {dtype: {batch: sample-steps/s}} here")
+    parser.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
+    parser.add_argument("--T", type=float, default=None, help="horizon (s); default 2 (0.5 with --quick)")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    _common.use_host_devices(args.devices)
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jaxquad as jq
+
+    info = _common.machine()
+    _common.print_machine(info)
+    batches = (1, 1024, 4096) if args.quick else BATCHES
+    horizon = jq.Horizon(args.T or (0.5 if args.quick else 2.0), 1e-3)
+    print(f"# metrics-only rollout, scenario A default preset, T = {horizon.T} s, dt = {horizon.dt} s")
+    rows, result = [], {}
+    for dtype in ("float32", "float64"):
+        result[dtype] = {}
+        for size in batches:
+            params, axes = _common.monte_carlo_batch(size, dtype)
+            first, run, _ = _common.timed(lambda p=params, a=axes: jq.simulate_batch(p, a, horizon), args.repeats)
+            rate = size * horizon.n_steps / run
+            result[dtype][str(size)] = rate
+            rss = _common.peak_rss_mib()
+            rows.append([dtype, size, f"{first - run:.2f}", f"{run:.3f}", f"{rate:.3g}", f"{rss:.0f}"])
+            print(_common.table(HEADERS, rows[-1:]).splitlines()[-1], flush=True)
+    print()
+    print(_common.table(HEADERS, rows))
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
