@@ -38,16 +38,23 @@ def _value(x: Any) -> str:
         return json.dumps(x)
     if isinstance(x, list | tuple):
         return "[" + ", ".join(_value(v) for v in x) + "]"
+    if isinstance(x, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(v)}" for k, v in x.items()) + "}"
     raise TypeError(f"cannot write {type(x).__name__} to TOML")
 
 
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
+
+
 def dumps(data: dict, _prefix: str = "") -> str:
-    """TOML text of a mapping: plain keys first, then one [table] per nested mapping."""
-    plain = [f"{k} = {_value(v)}\n" for k, v in data.items() if not isinstance(v, dict)]
+    """TOML text of a mapping: plain keys first, then one [table] per nested mapping (mappings
+    inside lists become inline tables)."""
+    plain = [f"{_key(k)} = {_value(v)}\n" for k, v in data.items() if not isinstance(v, dict)]
     text = "".join(plain)
     for key, value in data.items():
         if isinstance(value, dict):
-            name = f"{_prefix}{key}"
+            name = f"{_prefix}{_key(key)}"
             body = dumps(value, f"{name}.")
             text += ("\n" if text else "") + f"[{name}]\n" + body
     return text

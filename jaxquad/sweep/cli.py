@@ -1,0 +1,103 @@
+"""``jaxquad sweep``: run a Monte Carlo sweep from a config, or rebuild its report.
+
+    jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C]
+                  [--dtype float32|float64] [--gains FILE] [--seed S] [--worst K] [--no-plots]
+    jaxquad sweep --report DIR [--worst K]
+
+The first writes DIR/results.parquet (one row per sample and variant), summary.json,
+summary.md and the figures in DIR/plots, and prints the summary; the second rebuilds the
+summary and the figures from DIR's Parquet table without simulating (``--worst K``
+re-simulates the K worst samples of each variant with their trajectories).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from jaxquad import toml_io
+from jaxquad.cli import enable_dtype
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", nargs="?", type=Path, help="sweep config (TOML), e.g. sweeps/default.toml")
+    parser.add_argument("--out", type=Path, help="output folder of the sweep")
+    parser.add_argument("--report", type=Path, metavar="DIR", help="rebuild summary and figures of the sweep in DIR")
+    parser.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
+    parser.add_argument("--overwrite", action="store_true", help="replace the sweep already in --out")
+    parser.add_argument("--n", type=int, dest="n_samples", help="override n_samples")
+    parser.add_argument("--chunk-size", type=int, help="override chunk_size (samples per compiled batch)")
+    parser.add_argument("--dtype", choices=("float32", "float64"), help="override dtype (default in configs: float32)")
+    parser.add_argument("--gains", type=Path, help="override the gains (a gains file, SPEC Section 9)")
+    parser.add_argument("--seed", type=int, help="override seed")
+    parser.add_argument("--worst", type=int, default=0, metavar="K", help="re-simulate the K worst samples per variant")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--distributed", action="store_true", help="multi-host: call jax.distributed.initialize()")
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    keys = {"n_samples": args.n_samples, "chunk_size": args.chunk_size, "dtype": args.dtype, "seed": args.seed}
+    out = {k: v for k, v in keys.items() if v is not None}
+    if args.gains is not None:
+        out["gains"] = str(args.gains.resolve())
+    return out
+
+
+def _check(args: argparse.Namespace) -> None:
+    if (args.config is None) == (args.report is None):
+        raise ValueError("give either a CONFIG to run or --report DIR to rebuild a report, not both or neither")
+    if args.config is not None and args.out is None:
+        raise ValueError("--out DIR is required to run a sweep")
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
+    if args.worst < 0:
+        raise ValueError(f"--worst {args.worst}: must be >= 0")
+    if args.report is not None and (args.resume or args.overwrite or _overrides(args)):
+        raise ValueError("--report takes only --worst and --no-plots")
+
+
+def _report(out: Path, worst: int, plots: bool) -> None:
+    from jaxquad.sweep import report, summary
+
+    result = summary.write_summary(out)
+    print(summary.format_table(result))
+    written = ["summary.json", "summary.md"]
+    if plots:
+        written += [str(p.relative_to(out)) for p in report.write_plots(out)]
+    if worst:
+        for r in report.resimulate_worst(out, worst):
+            print(
+                f"  worst {r['variant']} sample {r['sample']}: pos_ultimate {r['pos_ultimate_resimulated']:.4g} m "
+                f"re-simulated ({r['pos_ultimate_table']:.4g} in the table) -> {r['folder']}/"
+            )
+        written.append("worst/")
+    print(f"wrote {out}/: {', '.join(written)}")
+
+
+def run(args: argparse.Namespace) -> int:
+    _check(args)
+    if args.distributed:
+        import jax
+
+        jax.distributed.initialize()
+    if args.report is not None:
+        manifest = args.report / "manifest.json"
+        if not manifest.exists():
+            raise ValueError(f"--report {str(args.report)!r}: not a sweep folder (no manifest.json)")
+        enable_dtype(json.loads(manifest.read_text())["config"]["dtype"])
+        _report(args.report, args.worst, not args.no_plots)
+        return 0
+    overrides = _overrides(args)
+    enable_dtype(overrides.get("dtype") or toml_io.load(args.config, "sweep config").get("dtype", "float32"))
+    from jaxquad.sweep.config import load_config
+    from jaxquad.sweep.runner import run_sweep
+
+    config = load_config(args.config, overrides)
+    run_sweep(config, args.out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
+    import jax
+
+    if jax.process_index() == 0:
+        _report(args.out, args.worst, not args.no_plots)
+    return 0

@@ -1,0 +1,179 @@
+"""A sweep on disk: a manifest, one Parquet file per finished chunk, and the joined table.
+
+    DIR/manifest.json          config, its hash, chunk plan, column meanings
+    DIR/chunks/chunk_NNNNNN.parquet   rows of one chunk; timing in the file's metadata
+    DIR/results.parquet        every chunk in order: one row per (sample, variant)
+
+Every file is written to a temporary name in the same folder and renamed (``os.replace``),
+so a chunk file exists only when complete: a run killed at any point (Ctrl-C, ``kill -9``)
+leaves finished chunks and perhaps a temporary file, which a resumed run removes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from jaxquad.metrics import Metrics
+from jaxquad.sweep.config import SweepConfig
+
+FORMAT = "jaxquad-sweep/1"
+MANIFEST = "manifest.json"
+CHUNKS = "chunks"
+RESULTS = "results.parquet"
+# what a sweep writes into DIR (removed by --overwrite)
+OWNED = (MANIFEST, CHUNKS, RESULTS, "summary.json", "summary.md", "plots", "worst")
+_META_KEY = b"jaxquad"
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through ``write(temporary_path)``, flush to disk, then rename onto ``path``."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def chunk_size(config: SweepConfig) -> int:
+    """Samples per chunk: the config's chunk_size, at most n_samples."""
+    return min(config.chunk_size, config.n_samples)
+
+
+def chunk_indices(config: SweepConfig, chunk: int) -> np.ndarray:
+    size = chunk_size(config)
+    return np.arange(chunk * size, min((chunk + 1) * size, config.n_samples))
+
+
+def n_chunks(config: SweepConfig) -> int:
+    return -(-config.n_samples // chunk_size(config))
+
+
+def _chunk_path(out: Path, chunk: int) -> Path:
+    return out / CHUNKS / f"chunk_{chunk:06d}.parquet"
+
+
+def read_manifest(out: str | Path) -> dict:
+    path = Path(out) / MANIFEST
+    if not path.exists():
+        raise ValueError(f"{str(out)!r}: not a sweep folder (no {MANIFEST})")
+    return json.loads(path.read_text())
+
+
+def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool) -> dict:
+    """Create DIR with a new manifest, or (``resume``) check that DIR holds this same config
+    and remove temporary files of an interrupted run. Returns the manifest."""
+    out = Path(out)
+    digest = config.config_hash()
+    if (out / MANIFEST).exists():
+        if resume:
+            old = read_manifest(out)
+            if old["config_hash"] != digest:
+                raise ValueError(
+                    f"--resume {str(out)!r}: the config changed (hash {old['config_hash'][:12]} in the manifest, "
+                    f"{digest[:12]} now); resume with the same config, or use --overwrite or another --out"
+                )
+            for tmp in out.rglob(".*.tmp"):
+                tmp.unlink()
+            return old
+        if not overwrite:
+            raise ValueError(
+                f"--out {str(out)!r} holds a sweep: pass --resume to continue it or --overwrite to redo it"
+            )
+        for name in OWNED:
+            target = out / name
+            shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
+    elif resume:
+        raise ValueError(f"--resume {str(out)!r}: no sweep there (no {MANIFEST}); run without --resume first")
+    elif out.exists() and any(out.iterdir()):
+        raise ValueError(f"--out {str(out)!r}: exists and is not empty; choose a new or empty folder")
+    (out / CHUNKS).mkdir(parents=True, exist_ok=True)
+    manifest = {
+        "format": FORMAT,
+        "config_hash": digest,
+        "config": config.to_dict(),
+        "chunk_size": chunk_size(config),
+        "n_chunks": n_chunks(config),
+        "columns": columns,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    atomic_write(out / MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=2) + "\n"))
+    return manifest
+
+
+def done_chunks(out: str | Path) -> set[int]:
+    """Indices of the chunks whose files exist (complete by construction)."""
+    return {int(p.stem.removeprefix("chunk_")) for p in (Path(out) / CHUNKS).glob("chunk_*.parquet")}
+
+
+def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
+    """Every SPEC Section 8 metric as a column (float64 or bool); nu_att as nu_att[0..2]."""
+    out = {}
+    for field in dataclasses.fields(Metrics):
+        value = np.asarray(getattr(metrics, field.name))
+        value = value if value.dtype == bool else value.astype(np.float64)
+        if value.ndim == 2:
+            out |= {f"{field.name}[{k}]": value[:, k] for k in range(value.shape[1])}
+        else:
+            out[field.name] = value
+    return out
+
+
+def write_chunk(out: str | Path, chunk: int, columns: dict[str, np.ndarray], meta: dict) -> None:
+    """Write one chunk's rows atomically, with ``meta`` (timing) in the file's metadata."""
+    table = pa.table(columns).replace_schema_metadata({_META_KEY: json.dumps(meta).encode()})
+    atomic_write(_chunk_path(Path(out), chunk), lambda p: pq.write_table(table, p))
+
+
+def chunk_meta(out: str | Path) -> list[dict]:
+    """The metadata of every finished chunk, in chunk order."""
+    out = Path(out)
+    metas = []
+    for chunk in sorted(done_chunks(out)):
+        metadata = pq.read_schema(_chunk_path(out, chunk)).metadata or {}
+        metas.append(json.loads(metadata.get(_META_KEY, b"{}")))
+    return metas
+
+
+def combine(out: str | Path, count: int) -> Path:
+    """Join chunks 0..count-1 into results.parquet, streaming one chunk at a time."""
+    out = Path(out)
+    missing = sorted(set(range(count)) - done_chunks(out))
+    if missing:
+        raise ValueError(f"{str(out)!r}: chunks {missing[:5]} are not finished; resume the sweep first")
+
+    def write(path: Path) -> None:
+        writer = None
+        for chunk in range(count):
+            table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
+            writer = writer or pq.ParquetWriter(path, table.schema)
+            writer.write_table(table)
+        writer.close()
+
+    atomic_write(out / RESULTS, write)
+    return out / RESULTS
+
+
+def read_results(out: str | Path, columns: list[str] | None = None) -> pa.Table:
+    path = Path(out) / RESULTS
+    if not path.exists():
+        raise ValueError(f"{str(out)!r}: no {RESULTS} (the sweep has not finished; resume it)")
+    return pq.read_table(path, columns=columns)
+
+
+def read_columns(out: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
+    """Some columns of results.parquet as numpy arrays (strings as object arrays)."""
+    table = read_results(out, columns)
+    return {name: table[name].to_numpy(zero_copy_only=False) for name in columns}
