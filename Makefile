@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/jaxquad reproduce --out out/reproduce
+	$(BIN)/jaxquad sweep sweeps/default.toml --out out/demo --overwrite
 
 reproduce: $(STAMP)
 	$(BIN)/jaxquad reproduce --out out/reproduce

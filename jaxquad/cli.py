@@ -18,6 +18,8 @@ from pathlib import Path
 COMMANDS = {
     "simulate": ("jaxquad.cli", "one scenario: metrics.json, trajectory.npz and figures"),
     "reproduce": ("jaxquad.cli", "both scenarios under both presets: the paper's Figures 1-10 and a table"),
+    "sweep": ("jaxquad.sweep.cli", "Monte Carlo robustness sweep over plants, disturbances, gains and variants"),
+    "attack": ("jaxquad.attack.cli", "worst-case disturbance within bounds: gradient ascent against random search"),
 }
 
 SUMMARY_KEYS = ("pos_rmse", "pos_ultimate", "yaw_ultimate", "pos_max", "sat_fraction", "diverged", "success")
