@@ -20,11 +20,12 @@ reproduce: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/ruff format --check jaxquad tests benchmarks
+	$(BIN)/ruff format --check jaxquad tests benchmarks notebooks
 
+# Notebooks run in their small size (JAXQUAD_NB_SIZE=small) under nbmake; unset, they run full size.
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -n 2 --dist loadfile
+	JAXQUAD_NB_SIZE=small $(BIN)/python -m pytest -n 2 --dist loadfile tests notebooks --nbmake
 
 clean:
 	rm -rf out .pytest_cache .ruff_cache
