@@ -1,0 +1,1 @@
+"""Gradient-based gain tuning through the whole rollout (``jaxquad tune``)."""

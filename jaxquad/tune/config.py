@@ -1,0 +1,129 @@
+"""Tuning configs (TOML), validated strictly: an unknown key, a wrong type or an impossible
+range is a ``ValueError`` naming the key, before any compute.
+
+    name = "robust"
+    train = "../sweeps/robust.toml"         # the training distribution (a sweep config)
+    validation = "../sweeps/robust_wide.toml" # held out: another sweep config (its own seed)
+    dtype = "float32"
+    train_samples = 64        # a fixed training set: sample indices 0..n-1 of `train`
+    steps = 60                # Adam steps
+    learning_rate = 0.05
+    schedule = "cosine"       # or "constant"; warmup steps first
+    warmup = 5
+    clip_norm = 1.0           # global gradient-norm clip
+    cvar = 0.0                # 0: mean over samples; in (0, 1): mean of the worst fraction
+    checkpoint_every = 5
+    validate_every = 10
+    validation_samples = 256  # monitored during training
+    report_samples = 1024     # per scenario, in the final report
+
+    [weights]                 # jaxquad.tune.objective.Weights
+    track = 1.0
+    late = 1000.0
+    ...
+
+    [tune]                    # the tuned gains; {} = default range [g0/10, 10 g0]
+    "position.alpha" = {}
+    "attitude.c" = { min = 1.0, max = 30.0 }
+
+    [baselines]               # gradient-free baselines at budget_factor x the gradient's rollouts
+    budget_factor = 3.0
+    random_factor = 1.2       # random search: each gain times exp(U[-f, f]) around the base
+    cma_sigma = 0.5           # CMA-ES in the raw space
+    cma_population = 8
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import pydantic
+
+from jaxquad import toml_io
+from jaxquad.gains_io import pydantic_message
+from jaxquad.tune.space import TUNABLE
+
+Finite = Annotated[float, pydantic.Field(allow_inf_nan=False)]
+Positive = Annotated[float, pydantic.Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, pydantic.Field(ge=0, allow_inf_nan=False)]
+Count = Annotated[int, pydantic.Field(ge=1)]
+
+
+class _Strict(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="forbid")
+
+
+class WeightsModel(_Strict):
+    track: NonNegative = 1.0
+    late: NonNegative = 1000.0
+    ultimate: NonNegative = 10.0
+    yaw: NonNegative = 1.0
+    saturation: NonNegative = 1e-4
+    divergence: NonNegative = 1.0
+    divergence_start: Positive = 2.0
+    divergence_width: Positive = 0.5
+
+
+class RangeModel(_Strict):
+    min: Finite | list[Finite] | None = None
+    max: Finite | list[Finite] | None = None
+    factor: Annotated[float, pydantic.Field(gt=1, allow_inf_nan=False)] = 10.0
+
+
+class BaselinesModel(_Strict):
+    budget_factor: Positive = 3.0
+    random_factor: Positive = 1.2
+    cma_sigma: Positive = 0.5
+    cma_population: Annotated[int, pydantic.Field(ge=2)] = 8
+
+
+class TuneConfig(_Strict):
+    name: str = "tune"
+    description: str = ""
+    train: str
+    validation: str
+    dtype: Literal["float32", "float64"] = "float32"
+    train_samples: Count = 64
+    steps: Count = 60
+    learning_rate: Positive = 0.05
+    schedule: Literal["constant", "cosine"] = "cosine"
+    warmup: Annotated[int, pydantic.Field(ge=0)] = 5
+    clip_norm: Positive = 1.0
+    cvar: Annotated[float, pydantic.Field(ge=0, lt=1)] = 0.0
+    checkpoint_every: Count = 5
+    validate_every: Count = 10
+    validation_samples: Count = 256
+    report_samples: Count = 1024
+    weights: WeightsModel = WeightsModel()
+    tune: dict[str, RangeModel]
+    baselines: BaselinesModel = BaselinesModel()
+    base_dir: str = pydantic.Field(default=".", exclude=True)
+
+    @pydantic.field_validator("tune")
+    @classmethod
+    def _known(cls, tune: dict[str, RangeModel]) -> dict[str, RangeModel]:
+        if not tune:
+            raise ValueError("at least one gain to tune")
+        for path in tune:
+            if path not in TUNABLE:
+                raise ValueError(f"{path!r} is not a controller parameter; one of {', '.join(TUNABLE)}")
+        return tune
+
+    def resolve(self, relative: str) -> Path:
+        """A path of the config, relative to the config file's folder."""
+        path = Path(relative)
+        return path if path.is_absolute() else Path(self.base_dir) / path
+
+
+def load_tune_config(source: str | Path | dict) -> TuneConfig:
+    """Read and validate a tuning config (a TOML path or a mapping)."""
+    if isinstance(source, dict):
+        data, where = dict(source), "tune config"
+    else:
+        data, where = toml_io.load(source, "tune config"), f"tune config {str(source)!r}"
+        data["base_dir"] = str(Path(source).parent)
+    try:
+        return TuneConfig.model_validate(data)
+    except pydantic.ValidationError as error:
+        raise ValueError(pydantic_message(error, where)) from None

@@ -1,0 +1,205 @@
+"""The gain tuner: the objective's gradient against finite differences, the reparametrisation
+always gives valid gains, a short run lowers the objective, the NaN guard skips bad updates,
+resume continues exactly where an interrupted run stopped, configs fail clearly, and the CLI
+writes usable gains and a report."""
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import jaxquad as jq
+from jaxquad.cli import main
+from jaxquad.gains_io import load_gains
+from jaxquad.tune.config import load_tune_config
+from jaxquad.tune.problem import make_problem
+from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
+from jaxquad.tune.train import gradient_tune
+
+TRAIN = """
+name = "tiny"
+seed = 3
+n_samples = 8
+preset = "default"
+dtype = "float64"
+T = {T}
+dt = 1e-3
+chunk_size = 8
+variants = ["full"]
+
+[[sample]]
+path = "scenario"
+dist = "choice"
+values = ["A", "B"]
+
+[[sample]]
+name = "mass_scale"
+path = "plant.m"
+mode = "scale"
+dist = "uniform"
+low = 0.8
+high = 1.2
+"""
+
+
+def _config(tmp_path, T=0.3, **overrides):
+    (tmp_path / "train.toml").write_text(TRAIN.format(T=T))
+    data = {
+        "name": "tiny", "train": "train.toml", "validation": "train.toml", "dtype": "float64", "train_samples": 3,
+        "steps": 4, "learning_rate": 0.3, "schedule": "constant", "warmup": 0, "checkpoint_every": 2,
+        "validate_every": 2, "validation_samples": 2, "report_samples": 2,
+        "weights": {"late": 0.0, "ultimate": 0.0, "saturation": 0.1},  # terms the gains move within 0.3 s
+        "tune": {"position.c": {}, "attitude.c": {}, "position.gamma": {}, "filter.wn": {}},
+    } | overrides  # fmt: skip
+    config = load_tune_config(data)
+    return config.model_copy(update={"base_dir": str(tmp_path)})
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory):
+    config = _config(tmp_path_factory.mktemp("tune"))
+    return config, make_problem(config)
+
+
+def test_objective_gradient_matches_central_differences(problem):
+    _, p = problem
+    raw = p.space.raw(p.base)
+    (value, _), grads = p.value_and_grad(raw, p.params)
+    rng = np.random.default_rng(0)
+    direction = {k: jnp.asarray(rng.standard_normal(v.shape)) for k, v in raw.items()}
+    analytic = sum(float(jnp.sum(grads[k] * direction[k])) for k in raw)
+    h = 1e-5
+
+    def at(s):
+        shifted = {k: raw[k] + s * direction[k] for k in raw}
+        return float(p.values({k: v[None] for k, v in shifted.items()}, p.params)[0])
+
+    numeric = (at(h) - at(-h)) / (2 * h)
+    assert np.isfinite(float(value)) and abs(analytic) > 1e-8
+    assert abs(analytic - numeric) <= 1e-5 * abs(numeric)
+
+
+raws = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False) | st.sampled_from([-np.inf, np.inf])
+
+
+@settings(max_examples=60, deadline=None)
+@given(values=st.lists(raws, min_size=24, max_size=24))
+def test_any_raw_input_gives_a_valid_gain_set_inside_the_ranges(values):
+    base = jq.table2_gains("float64")
+    space = Space(tuple(default_range(path, base) for path in THRESHOLDS))
+    it = iter(values * 4)
+    raw = {}
+    for r in space.ranges:
+        shape = np.shape(jq.get_path(base, r.path))
+        raw[r.path] = jnp.asarray(np.reshape([next(it) for _ in range(int(np.prod(shape)))], shape))
+    gains = space.gains(raw, base)
+    jq.check_gains(gains)  # every stability condition of SPEC Section 6
+    for r in space.ranges:
+        g = np.asarray(jq.get_path(gains, r.path))
+        assert np.all(g >= np.asarray(r.lo) * (1 - 1e-12)) and np.all(g <= np.asarray(r.hi) * (1 + 1e-12))
+        assert np.all(g > THRESHOLDS[r.path])
+
+
+def test_raw_round_trip_recovers_the_gains():
+    base = jq.table2_gains("float64")
+    space = Space(tuple(default_range(path, base) for path in THRESHOLDS))
+    back = space.gains(space.raw(base), base)
+    for path in THRESHOLDS:
+        np.testing.assert_allclose(jq.get_path(back, path), jq.get_path(base, path), rtol=1e-9)
+
+
+def test_a_short_run_lowers_the_objective(problem, tmp_path):
+    config, p = problem
+    raw, history = gradient_tune(p, config, tmp_path, "hash", progress=False)
+    start = history[0]["objective"]
+    final = float(p.values({k: v[None] for k, v in raw.items()}, p.params)[0])
+    assert final < 0.95 * start
+    assert not any(h["skipped"] for h in history)
+    assert history[-1]["rollouts"] == config.steps * p.n_samples
+
+
+def test_nan_gradient_skips_the_update_and_is_logged(problem, tmp_path):
+    config, p = problem
+
+    def poisoned(raw, params):
+        (value, metrics), grads = p.value_and_grad(raw, params)
+        return (value, metrics), jax.tree.map(lambda g: g * jnp.nan, grads)
+
+    raw, history = gradient_tune(dataclasses.replace(p, value_and_grad=poisoned), config, tmp_path, "h", progress=False)
+    assert all(h["skipped"] for h in history)
+    start = p.space.raw(p.base)
+    for k in raw:
+        np.testing.assert_array_equal(raw[k], start[k])
+
+
+def test_resume_continues_exactly_where_an_interrupted_run_stopped(problem, tmp_path):
+    config, p = problem
+    (tmp_path / "whole").mkdir()
+    whole, _ = gradient_tune(p, config, tmp_path / "whole", "h", progress=False)
+    calls = {"n": 0}
+
+    def interrupted(raw, params):
+        calls["n"] += 1
+        if calls["n"] == 3:  # after the checkpoint of step 2
+            raise KeyboardInterrupt
+        return p.value_and_grad(raw, params)
+
+    (tmp_path / "cut").mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        gradient_tune(dataclasses.replace(p, value_and_grad=interrupted), config, tmp_path / "cut", "h", progress=False)
+    with pytest.raises(ValueError, match="--resume"):
+        gradient_tune(p, config, tmp_path / "cut", "h", progress=False)
+    with pytest.raises(ValueError, match="different tune config"):
+        gradient_tune(p, config, tmp_path / "cut", "other", resume=True, progress=False)
+    resumed, history = gradient_tune(p, config, tmp_path / "cut", "h", resume=True, progress=False)
+    assert [h["step"] for h in history] == list(range(config.steps))
+    for k in whole:
+        np.testing.assert_array_equal(resumed[k], whole[k])
+
+
+@pytest.mark.parametrize(
+    ("tune", "message"),
+    [
+        ({"position.cc": {}}, "'position.cc' is not a controller parameter"),
+        ({"position.alpha": {"min": 0.4, "max": 2.0}}, r"position.alpha.min = \[0.4\]: must be > 0.5"),
+        ({"attitude.c": {"min": 5.0, "max": 2.0}}, r"attitude.c: max = \[2.0\] must be > min"),
+        ({"position.c": {"min": [1.0, 2.0], "max": 9.0}}, "needs 1 or 3 values"),
+    ],
+)
+def test_bad_tuning_ranges_are_one_clear_error(tmp_path, tune, message):
+    with pytest.raises(ValueError, match=message):
+        make_problem(_config(tmp_path, tune=tune))
+
+
+def test_check_range_rejects_a_range_through_the_threshold():
+    base = jq.table2_gains("float64")
+    with pytest.raises(ValueError, match="stability condition"):
+        check_range(Range("attitude.h4", (0.5,), (3.0,)), base)
+
+
+def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
+    config_path = tmp_path / "tune.toml"
+    (tmp_path / "train.toml").write_text(TRAIN.format(T=0.3))
+    config_path.write_text(
+        'train = "train.toml"\nvalidation = "train.toml"\ndtype = "float64"\ntrain_samples = 2\nsteps = 2\n'
+        'warmup = 0\nvalidation_samples = 2\nreport_samples = 2\n\n[tune]\n"attitude.c" = {}\n\n'
+        "[baselines]\nbudget_factor = 2.0\ncma_population = 2\n"
+    )
+    assert main(["tune", str(config_path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    out = tmp_path / "out"
+    tuned = load_gains(out / "tuned_gains.toml")
+    jq.check_gains(tuned)
+    report = json.loads((out / "report.json").read_text())
+    assert set(report["methods"]) == {"gradient", "random_search", "cma_es"}
+    assert report["methods"]["random_search"]["rollouts"] <= 2 * report["methods"]["gradient"]["rollouts"]
+    for key in ("train_distribution/A", "validation_distribution/B"):
+        assert set(report["held_out"][key]) == {"table2", "gradient", "random_search", "cma_es"}
+    for name in ("learning_curve.png", "objective_vs_rollouts.png", "ecdf_train_distribution_A.png"):
+        assert (out / name).stat().st_size > 0
+    assert main(["tune", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
+    assert "missing.toml" in capsys.readouterr().err
