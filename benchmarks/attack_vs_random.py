@@ -1,7 +1,7 @@
 """Worst case found by projected gradient ascent against random search, at equal budget.
 
     python benchmarks/attack_vs_random.py [--config attacks/default.toml] [--restarts 16] [--steps 20]
-        [--seeds 1] [--gains FILE] [--json FILE]
+        [--seed S] [--seeds 1] [--gains FILE] [--json FILE]
 
 For each seed: gradient ascent with R restarts x S steps (R S gradient evaluations, one
 rollout each), random search with the same R S rollouts, and random search given the ascent's
@@ -33,7 +33,8 @@ def main() -> None:
     parser.add_argument("--scenario", default="A")
     parser.add_argument("--restarts", type=int)
     parser.add_argument("--steps", type=int)
-    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--seed", type=int, help="first seed (default: the config's)")
+    parser.add_argument("--seeds", type=int, default=1, help="how many seeds, from the first")
     parser.add_argument("--T", type=float, default=20.0)
     parser.add_argument("--gains", type=Path, help="gains file instead of Table 2")
     parser.add_argument("--json", type=Path)
@@ -48,7 +49,8 @@ def main() -> None:
     params = jq.make("default", args.scenario, gains=gains)
     s = cfg.search
     rows = []
-    for seed in range(s.seed, s.seed + args.seeds):
+    first_seed = s.seed if args.seed is None else args.seed
+    for seed in range(first_seed, first_seed + args.seeds):
         ascent_key, random_key = jax.random.split(jax.random.PRNGKey(seed))
         gradient = search.gradient_ascent(
             params, bounds, horizon, ascent_key, restarts, steps, s.learning_rate, s.surrogate

@@ -1,7 +1,7 @@
 """``jaxquad sweep``: run a Monte Carlo sweep from a config, or rebuild its report.
 
     jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C]
-                  [--dtype float32|float64] [--gains FILE] [--seed S] [--worst K] [--no-plots]
+                  [--dtype float32|float64] [--gains FILE] [--disturbance FILE] [--seed S] [--worst K] [--no-plots]
     jaxquad sweep --report DIR [--worst K]
 
 The first writes DIR/results.parquet (one row per sample and variant), summary.json,
@@ -30,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--chunk-size", type=int, help="override chunk_size (samples per compiled batch)")
     parser.add_argument("--dtype", choices=("float32", "float64"), help="override dtype (default in configs: float32)")
     parser.add_argument("--gains", type=Path, help="override the gains (a gains file, SPEC Section 9)")
+    parser.add_argument("--disturbance", type=Path, help="override the disturbance (a disturbance file)")
     parser.add_argument("--seed", type=int, help="override seed")
     parser.add_argument("--worst", type=int, default=0, metavar="K", help="re-simulate the K worst samples per variant")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -42,6 +43,8 @@ def _overrides(args: argparse.Namespace) -> dict:
     out = {k: v for k, v in keys.items() if v is not None}
     if args.gains is not None:
         out["gains"] = str(args.gains.resolve())
+    if args.disturbance is not None:
+        out["disturbance"] = str(args.disturbance.resolve())
     return out
 
 

@@ -14,6 +14,8 @@ give invalid parameters is a ``ValueError`` naming the key, before any compute.
     chunk_size = 256           # samples per compiled batch (times the variants)
     variants = ["full", "no_do", "no_aux", "no_adapt", "pd"]
     gains = "gains/tuned.toml" # optional: a gains file (relative to this file) or a [gains] table
+    disturbance = "worst.toml" # optional: a disturbance file (relative to this file; jaxquad.disturbance_io)
+                               # or a [disturbance] table, replacing every scenario's disturbance
 
     [[sample]]                 # one entry per sampled quantity
     path = "plant.m"           # jq.get_path syntax; a list ties several targets to one draw
@@ -30,6 +32,8 @@ The scenario is an entry too: ``path = "scenario"`` with ``dist`` fixed, choice 
 G cells (the first entry varies slowest); sample i lies in cell i mod G, so ``n_samples``
 must be a multiple of G. Distribution keys: fixed: value; uniform and loguniform: low, high;
 truncnormal: mean, std, low, high; choice: values (and optional weights); grid: values.
+With ``disturbance``, entries on ``disturbance.*`` scale or shift the file's values (e.g. a
+factor on the worst case that ``jaxquad attack`` saved).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from typing import Annotated, Any, Literal
 import pydantic
 
 from jaxquad import toml_io
+from jaxquad.disturbance_io import disturbance_from_dict
 from jaxquad.gains_io import gains_from_dict, gains_to_dict, load_gains
 from jaxquad.rollout import Horizon
 
@@ -176,6 +181,7 @@ class SweepConfig(_Strict):
         "full"
     ]
     gains: dict[str, Any] | None = None
+    disturbance: dict[str, Any] | None = None
     sample: list[SampleEntry] = []
 
     @pydantic.model_validator(mode="after")
@@ -256,7 +262,7 @@ def _message(error: pydantic.ValidationError, where: str, data: dict) -> str:
 
 def load_config(source: str | Path | dict, overrides: dict | None = None) -> SweepConfig:
     """Read and validate a sweep config from a TOML file or a mapping; ``overrides`` replace
-    top-level keys (e.g. {"n_samples": 100}). A ``gains`` path is relative to the file."""
+    top-level keys (e.g. {"n_samples": 100}). A ``gains`` or ``disturbance`` path is relative to the file."""
     if isinstance(source, dict):
         data, where, folder = dict(source), "sweep config", Path.cwd()
     else:
@@ -271,6 +277,15 @@ def load_config(source: str | Path | dict, overrides: dict | None = None) -> Swe
     elif isinstance(data.get("gains"), dict):
         try:
             data["gains"] = gains_to_dict(gains_from_dict(data["gains"], where="gains"))
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+    if isinstance(data.get("disturbance"), str | Path):  # kept as read; checked (float32: no x64 needed) here
+        path = folder / data["disturbance"]
+        data["disturbance"] = toml_io.load(path, "disturbance file")
+        disturbance_from_dict(data["disturbance"], where=f"disturbance file {str(path)!r}", dtype="float32")
+    elif isinstance(data.get("disturbance"), dict):
+        try:
+            disturbance_from_dict(data["disturbance"], where="disturbance", dtype="float32")
         except ValueError as error:
             raise ValueError(f"{where}: {error}") from None
     try:

@@ -25,6 +25,7 @@ import numpy as np
 
 import jaxquad as jq
 from jaxquad._pytree import _split
+from jaxquad.disturbance_io import disturbance_from_dict
 from jaxquad.gains_io import gains_from_dict
 from jaxquad.sweep.config import SCENARIO_PATH, SampleEntry, SweepConfig
 
@@ -225,7 +226,10 @@ def _cast(x: np.ndarray, dtype: np.dtype) -> np.ndarray:
 
 def _base(config: SweepConfig, scenario: str, dtype: str) -> jq.Params:
     gains = None if config.gains is None else gains_from_dict(config.gains, dtype=dtype)
-    return jq.make(config.preset, scenario, dtype, gains=gains)
+    params = jq.make(config.preset, scenario, dtype, gains=gains)
+    if config.disturbance is None:
+        return params
+    return jq.set_path(params, "disturbance", disturbance_from_dict(config.disturbance, dtype=dtype))
 
 
 def _resolve(entry: SampleEntry, names: list[str], shapes: list[tuple[int, ...]]) -> list[Target]:
