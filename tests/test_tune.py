@@ -115,9 +115,10 @@ def test_raw_round_trip_recovers_the_gains():
 
 def test_a_short_run_lowers_the_objective(problem, tmp_path):
     config, p = problem
-    raw, history = gradient_tune(p, config, tmp_path, "hash", progress=False)
+    raw, best, history = gradient_tune(p, config, tmp_path, "hash", progress=False)
     start = history[0]["objective"]
     final = float(p.values({k: v[None] for k, v in raw.items()}, p.params)[0])
+    assert final == pytest.approx(best, rel=1e-12)  # the gains returned are the best seen
     assert final < 0.95 * start
     assert not any(h["skipped"] for h in history)
     assert history[-1]["rollouts"] == config.steps * p.n_samples
@@ -130,7 +131,9 @@ def test_nan_gradient_skips_the_update_and_is_logged(problem, tmp_path):
         (value, metrics), grads = p.value_and_grad(raw, params)
         return (value, metrics), jax.tree.map(lambda g: g * jnp.nan, grads)
 
-    raw, history = gradient_tune(dataclasses.replace(p, value_and_grad=poisoned), config, tmp_path, "h", progress=False)
+    raw, _, history = gradient_tune(
+        dataclasses.replace(p, value_and_grad=poisoned), config, tmp_path, "h", progress=False
+    )
     assert all(h["skipped"] for h in history)
     start = p.space.raw(p.base)
     for k in raw:
@@ -140,7 +143,7 @@ def test_nan_gradient_skips_the_update_and_is_logged(problem, tmp_path):
 def test_resume_continues_exactly_where_an_interrupted_run_stopped(problem, tmp_path):
     config, p = problem
     (tmp_path / "whole").mkdir()
-    whole, _ = gradient_tune(p, config, tmp_path / "whole", "h", progress=False)
+    whole, _, _ = gradient_tune(p, config, tmp_path / "whole", "h", progress=False)
     calls = {"n": 0}
 
     def interrupted(raw, params):
@@ -156,7 +159,7 @@ def test_resume_continues_exactly_where_an_interrupted_run_stopped(problem, tmp_
         gradient_tune(p, config, tmp_path / "cut", "h", progress=False)
     with pytest.raises(ValueError, match="different tune config"):
         gradient_tune(p, config, tmp_path / "cut", "other", resume=True, progress=False)
-    resumed, history = gradient_tune(p, config, tmp_path / "cut", "h", resume=True, progress=False)
+    resumed, _, history = gradient_tune(p, config, tmp_path / "cut", "h", resume=True, progress=False)
     assert [h["step"] for h in history] == list(range(config.steps))
     for k in whole:
         np.testing.assert_array_equal(resumed[k], whole[k])

@@ -65,8 +65,7 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
         ]
 
     start = time.perf_counter()
-    raw, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress)
-    final = float(problem.values({k: v[None] for k, v in raw.items()}, problem.params)[0])
+    raw, final, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress)
     gradient_s = sum(h["wall_s"] - (history[i - 1]["wall_s"] if i else 0.0) for i, h in enumerate(history))
     tuned = problem.space.gains(raw, problem.base)
     command = f"jaxquad tune {config.name} ({config.train}, {config.steps} steps)"

@@ -40,9 +40,13 @@ def _finite(tree) -> bool:
     return bool(all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(tree)))
 
 
-def save_checkpoint(out: Path, step: int, raw: Raw, opt_state, history: list[dict], config_hash: str) -> None:
-    """Write the optimiser's whole state atomically (temporary file, then rename)."""
+def save_checkpoint(
+    out: Path, step: int, raw: Raw, opt_state, best: Raw, history: list[dict], config_hash: str
+) -> None:
+    """Write the optimiser's whole state and the best gains so far atomically (temporary file,
+    then rename)."""
     arrays = {f"raw/{k}": np.asarray(v) for k, v in raw.items()}
+    arrays |= {f"best/{k}": np.asarray(v) for k, v in best.items()}
     arrays |= {f"opt/{i}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(opt_state))}
     meta = json.dumps({"step": step, "history": history, "config_hash": config_hash})
     tmp = out / (CHECKPOINT + ".tmp.npz")
@@ -50,16 +54,17 @@ def save_checkpoint(out: Path, step: int, raw: Raw, opt_state, history: list[dic
     os.replace(tmp, out / CHECKPOINT)
 
 
-def load_checkpoint(out: Path, raw: Raw, opt_state, config_hash: str) -> tuple[int, Raw, object, list[dict]]:
+def load_checkpoint(out: Path, raw: Raw, opt_state, config_hash: str) -> tuple[int, Raw, object, Raw, list[dict]]:
     """The state saved by :func:`save_checkpoint`; refuses a checkpoint of another config."""
     with np.load(out / CHECKPOINT) as data:
         meta = json.loads(str(data["meta"]))
         if meta["config_hash"] != config_hash:
             raise ValueError(f"{out / CHECKPOINT}: written by a different tune config; use another --out")
+        best = {k: jnp.asarray(data[f"best/{k}"], v.dtype) for k, v in raw.items()}
         raw = {k: jnp.asarray(data[f"raw/{k}"], v.dtype) for k, v in raw.items()}
         leaves, treedef = jax.tree.flatten(opt_state)
         opt_state = jax.tree.unflatten(treedef, [jnp.asarray(data[f"opt/{i}"], x.dtype) for i, x in enumerate(leaves)])
-    return meta["step"], raw, opt_state, meta["history"]
+    return meta["step"], raw, opt_state, best, meta["history"]
 
 
 def gradient_tune(
@@ -70,17 +75,19 @@ def gradient_tune(
     resume: bool = False,
     validate: Callable[[Raw], float] | None = None,
     progress: bool = True,
-) -> tuple[Raw, list[dict]]:
-    """Run ``config.steps`` Adam steps; returns the final raw gains and the per-step history
-    (objective, gradient norm, skipped, rollouts, wall time, validation success rate)."""
+) -> tuple[Raw, float, list[dict]]:
+    """Run ``config.steps`` Adam steps; returns the raw gains of the lowest training objective
+    seen (the objective of a chaotic closed loop is not monotone along the iterates), its value
+    and the per-step history (objective, gradient norm, skipped, rollouts, wall time,
+    validation success rate)."""
     opt = optimizer(config)
     raw = problem.space.raw(problem.base)
     opt_state = opt.init(raw)
-    start, history = 0, []
+    start, history, best = 0, [], raw
     if (out / CHECKPOINT).exists():
         if not resume:
             raise ValueError(f"{out / CHECKPOINT} exists: pass --resume to continue it, or choose another --out")
-        start, raw, opt_state, history = load_checkpoint(out, raw, opt_state, config_hash)
+        start, raw, opt_state, best, history = load_checkpoint(out, raw, opt_state, config_hash)
     update = jax.jit(opt.update)
     n = problem.n_samples
     bar = tqdm(range(start, config.steps), initial=start, total=config.steps, desc="gradient", disable=not progress)
@@ -88,6 +95,8 @@ def gradient_tune(
         t0 = time.perf_counter()
         (value, metrics), grads = problem.value_and_grad(raw, problem.params)
         value = float(value)
+        if np.isfinite(value) and value < _lowest(history):
+            best = raw
         skipped = not (np.isfinite(value) and _finite(grads))
         grad_norm = float(optax.tree.norm(grads)) if not skipped else float("nan")
         if not skipped:
@@ -107,5 +116,13 @@ def gradient_tune(
         history.append(row)
         bar.set_postfix(objective=f"{value:.4g}", grad=f"{grad_norm:.3g}", success=f"{row['train_success']:.2f}")
         if (step + 1) % config.checkpoint_every == 0 or step + 1 == config.steps:
-            save_checkpoint(out, step + 1, raw, opt_state, history, config_hash)
-    return raw, history
+            save_checkpoint(out, step + 1, raw, opt_state, best, history, config_hash)
+    final = float(problem.values({k: v[None] for k, v in raw.items()}, problem.params)[0])
+    if np.isfinite(final) and final < _lowest(history):
+        return raw, final, history
+    return best, _lowest(history), history
+
+
+def _lowest(history: list[dict]) -> float:
+    """The lowest finite objective of the history (inf when there is none)."""
+    return min([h["objective"] for h in history if np.isfinite(h["objective"])], default=np.inf)
