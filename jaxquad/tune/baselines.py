@@ -13,6 +13,7 @@ from tqdm.auto import tqdm
 
 from jaxquad._pytree import get_path, set_path
 from jaxquad.tune.problem import Problem, Raw
+from jaxquad.tune.space import broadcast_end
 
 
 def _stack(raws: list[Raw]) -> Raw:
@@ -57,7 +58,8 @@ def random_search(problem: Problem, budget: int, factor: float, seed: int, batch
             gains = problem.base
             for r in problem.space.ranges:
                 leaf = np.asarray(get_path(gains, r.path), np.float64)
-                value = np.clip(leaf * np.exp(rng.uniform(-factor, factor, leaf.shape)), r.lo, r.hi)
+                lo, hi = broadcast_end(r.lo, leaf.shape), broadcast_end(r.hi, leaf.shape)
+                value = np.clip(leaf * np.exp(rng.uniform(-factor, factor, leaf.shape)), lo, hi)
                 gains = set_path(gains, r.path, jnp.asarray(value, get_path(gains, r.path).dtype))
             candidates.append(problem.space.raw(gains))
         values = np.asarray(problem.values(_stack(candidates), problem.params), np.float64)

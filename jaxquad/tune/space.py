@@ -51,7 +51,7 @@ class Space:
         out = base
         for r in self.ranges:
             leaf = get_path(base, r.path)
-            lo, hi = (jnp.asarray(_broadcast(v, leaf.shape), leaf.dtype) for v in (r.lo, r.hi))
+            lo, hi = (jnp.asarray(broadcast_end(v, leaf.shape), leaf.dtype) for v in (r.lo, r.hi))
             out = set_path(out, r.path, lo * (hi / lo) ** jax.nn.sigmoid(raw[r.path]))
         return out
 
@@ -60,13 +60,13 @@ class Space:
         out = {}
         for r in self.ranges:
             leaf = np.asarray(get_path(gains, r.path), np.float64)
-            lo, hi = _broadcast(r.lo, leaf.shape), _broadcast(r.hi, leaf.shape)
+            lo, hi = broadcast_end(r.lo, leaf.shape), broadcast_end(r.hi, leaf.shape)
             s = np.clip(np.log(leaf / lo) / np.log(hi / lo), 1e-6, 1 - 1e-6)
             out[r.path] = jnp.asarray(np.log(s) - np.log1p(-s), get_path(gains, r.path).dtype)
         return out
 
 
-def _broadcast(values: tuple[float, ...], shape: tuple[int, ...]) -> np.ndarray:
+def broadcast_end(values: tuple[float, ...], shape: tuple[int, ...]) -> np.ndarray:
     """A range end (one value, or one per axis) at the shape of its gain."""
     a = np.asarray(values, np.float64)
     return np.broadcast_to(a.reshape(()) if a.size == 1 else a, shape)
