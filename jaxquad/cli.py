@@ -19,7 +19,7 @@ COMMANDS = {
     "simulate": ("jaxquad.cli", "one scenario: metrics.json, trajectory.npz and figures"),
     "reproduce": ("jaxquad.cli", "both scenarios under both presets: the paper's Figures 1-10 and a table"),
     "sweep": ("jaxquad.sweep.cli", "Monte Carlo robustness sweep over plants, disturbances, gains and variants"),
-    "tune": ("jaxquad.tune.cli", "gradient-based gain tuning through the whole rollout, against random search and CMA-ES"),
+    "tune": ("jaxquad.tune.cli", "gradient-based gain tuning through the rollout, against random search and CMA-ES"),
     "attack": ("jaxquad.attack.cli", "worst-case disturbance within bounds: gradient ascent against random search"),
 }
 

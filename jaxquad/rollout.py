@@ -157,18 +157,30 @@ def _initial_carry(params: Params, horizon: Horizon) -> Carry:
     return x, metrics.empty(m.dtype, m.shape), jnp.zeros(m.shape, bool), inputs
 
 
-def metrics_rollout(params: Params, horizon: Horizon, remat: bool = False, unroll: int = 1) -> Metrics:
+def metrics_rollout(
+    params: Params, horizon: Horizon, remat: bool = False, unroll: int = 1, truncate: float = 0.0
+) -> Metrics:
     """Metrics of one run. With ``remat``, steps are rematerialised in two nested levels
-    (chunks of about sqrt(N) steps), so a gradient stores O(sqrt N) states."""
+    (chunks of about sqrt(N) steps), so a gradient stores O(sqrt N) states. With ``truncate``
+    > 0 (s), gradients do not flow through the state across segments of about that length
+    (truncated backpropagation: each segment's cost sees the parameters' effect within the
+    segment only), which bounds the growth of gradients through a chaotic closed loop; values
+    are unchanged."""
     n = horizon.n_steps
     carry = _initial_carry(params, horizon)
-    if remat:
-        size = _chunk_size(n)
-        ks = jnp.arange(n).reshape(n // size, size)
-        chunk = jax.checkpoint(lambda c, row: (_steps(params, horizon, c, row, True, unroll), None))
-        carry = jax.lax.scan(chunk, carry, ks)[0]
-    else:
-        carry = _steps(params, horizon, carry, jnp.arange(n), False, unroll)
+    if not remat and truncate <= 0:
+        return _final_sample(params, horizon, _steps(params, horizon, carry, jnp.arange(n), False, unroll))[0]
+    size = _chunk_size(n)
+    ks = jnp.arange(n).reshape(n // size, size)
+    every = max(1, round(truncate / (size * horizon.dt))) if truncate > 0 else 0
+
+    def chunk(c: Carry, row: jax.Array) -> tuple[Carry, None]:
+        if every:
+            cut = (row[0] > 0) & ((row[0] // size) % every == 0)
+            c = (jnp.where(cut, jax.lax.stop_gradient(c[0]), c[0]), *c[1:])
+        return _steps(params, horizon, c, row, remat, unroll), None
+
+    carry = jax.lax.scan(jax.checkpoint(chunk) if remat else chunk, carry, ks)[0]
     return _final_sample(params, horizon, carry)[0]
 
 

@@ -57,6 +57,27 @@ def test_rematerialised_gradient_equals_the_stored_one():
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-14)
 
 
+def test_truncated_gradients_keep_values_and_cut_only_across_segments():
+    """truncate changes no value; a segment longer than the run cuts nothing; a short one cuts
+    the state's influence: the gradient of the initial position then sees only the first
+    segment, whose cost share is small, so it shrinks."""
+    p = jq.make("default", "A")
+    horizon = jq.Horizon(0.4, 1e-3)  # 400 steps in chunks of 20
+
+    def cost(q, truncate):
+        m = rollout.metrics_rollout(q, horizon, remat=True, truncate=truncate)
+        return m.pos_rmse**2, m
+
+    grad = jax.jit(jax.grad(cost, has_aux=True), static_argnums=1)
+    (g_full, m_full), (g_long, m_long), (g_cut, m_cut) = (grad(p, t) for t in (0.0, 10.0, 0.1))
+    for a, b in zip(jax.tree.leaves((m_full, m_full)), jax.tree.leaves((m_long, m_cut)), strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(jax.tree.leaves(g_full), jax.tree.leaves(g_long), strict=True):
+        np.testing.assert_array_equal(a, b)
+    full, cut = (float(jnp.linalg.norm(g.initial.p)) for g in (g_full, g_cut))
+    assert np.isfinite(cut) and cut < 0.9 * full
+
+
 def _all_finite(tree) -> list[str]:
     names = jq.leaf_paths(tree)
     return [n for n, x in zip(names, jax.tree.leaves(tree), strict=True) if not np.all(np.isfinite(np.asarray(x)))]

@@ -11,6 +11,7 @@ range is a ``ValueError`` naming the key, before any compute.
     schedule = "cosine"       # or "constant"; warmup steps first
     warmup = 5
     clip_norm = 1.0           # global gradient-norm clip
+    truncate = 0.0            # s; > 0: gradients truncated to segments of this length
     cvar = 0.0                # 0: mean over samples; in (0, 1): mean of the worst fraction
     checkpoint_every = 5
     validate_every = 10
@@ -90,6 +91,7 @@ class TuneConfig(_Strict):
     schedule: Literal["constant", "cosine"] = "cosine"
     warmup: Annotated[int, pydantic.Field(ge=0)] = 5
     clip_norm: Positive = 1.0
+    truncate: NonNegative = 0.0
     cvar: Annotated[float, pydantic.Field(ge=0, lt=1)] = 0.0
     checkpoint_every: Count = 5
     validate_every: Count = 10

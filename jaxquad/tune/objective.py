@@ -63,19 +63,29 @@ def aggregate(costs: jax.Array, cvar: float) -> jax.Array:
     return jnp.mean(jax.lax.top_k(costs, k)[0])
 
 
-def batch_metrics(gains: Gains, params: Params, in_axes: Any, horizon: Horizon, remat: bool) -> Metrics:
+def batch_metrics(
+    gains: Gains, params: Params, in_axes: Any, horizon: Horizon, remat: bool, truncate: float = 0.0
+) -> Metrics:
     """Metrics of a batch of samples (leading axis where ``in_axes`` is 0) all flown with
     ``gains`` (shared, unbatched), run in the batch-minor layout (jaxquad.layout)."""
     axes = replace(in_axes, gains=jax.tree.map(lambda _: None, gains))
     size = batch_size(params, axes)
     with jax.numpy_rank_promotion("allow"):  # shared (..., 1) leaves broadcast against (..., B)
         minor = layout.to_batch_minor(replace(params, gains=gains), axes, size)
-        return layout.metrics_to_batch_major(metrics_rollout(minor, horizon, remat=remat), size)
+        return layout.metrics_to_batch_major(metrics_rollout(minor, horizon, remat=remat, truncate=truncate), size)
 
 
 def objective(
-    gains: Gains, params: Params, in_axes: Any, weights: Weights, horizon: Horizon, cvar: float, remat: bool = True
+    gains: Gains,
+    params: Params,
+    in_axes: Any,
+    weights: Weights,
+    horizon: Horizon,
+    cvar: float,
+    remat: bool = True,
+    truncate: float = 0.0,
 ) -> tuple[jax.Array, Metrics]:
-    """(aggregate cost, per-sample metrics) of ``gains`` over the batch ``params``."""
-    m = batch_metrics(gains, params, in_axes, horizon, remat)
+    """(aggregate cost, per-sample metrics) of ``gains`` over the batch ``params``; ``truncate``
+    (s) as in :func:`jaxquad.rollout.metrics_rollout`."""
+    m = batch_metrics(gains, params, in_axes, horizon, remat, truncate)
     return aggregate(sample_cost(m, weights), cvar), m

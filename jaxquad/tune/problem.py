@@ -75,10 +75,10 @@ def make_problem(config: TuneConfig) -> Problem:
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
     horizon = sweep.horizon
     loss = partial(_loss, space, base, in_axes, weights, horizon, config.cvar)
-    value_and_grad = jax.jit(jax.value_and_grad(partial(loss, remat=True), has_aux=True))
+    value_and_grad = jax.jit(jax.value_and_grad(partial(loss, remat=True, truncate=config.truncate), has_aux=True))
     values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p, remat=False)[0], in_axes=(0, None)))
     return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
 
 
-def _loss(space, base, in_axes, weights, horizon, cvar, raw: Raw, params: Params, remat: bool):
-    return objective(space.gains(raw, base), params, in_axes, weights, horizon, cvar, remat)
+def _loss(space, base, in_axes, weights, horizon, cvar, raw: Raw, params: Params, remat: bool, truncate: float = 0.0):
+    return objective(space.gains(raw, base), params, in_axes, weights, horizon, cvar, remat, truncate)
