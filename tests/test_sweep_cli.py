@@ -80,7 +80,11 @@ def uninterrupted(workdir):
 
 def _interrupt(workdir, out: str, sig: int) -> subprocess.CompletedProcess:
     """Start a sweep, send ``sig`` once its first chunk file exists, wait for it to stop."""
-    command = [sys.executable, "-m", "jaxquad", "sweep", "sweep.toml", "--no-plots", "--out", out]
+    # the child restores Python's SIGINT handler itself: a shell starts background jobs (CI
+    # runners, `make test &`) with SIGINT ignored, and Python then never raises KeyboardInterrupt
+    restore = "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    restore += "sys.argv = ['jaxquad', *sys.argv[1:]]; runpy.run_module('jaxquad', run_name='__main__')"
+    command = [sys.executable, "-c", restore, "sweep", "sweep.toml", "--no-plots", "--out", out]
     proc = subprocess.Popen(command, cwd=workdir, env=_env(workdir), stderr=subprocess.PIPE, text=True)
     chunks = workdir / out / storage.CHUNKS
     deadline = time.monotonic() + 300
