@@ -1,11 +1,13 @@
 """Shared set-up of the benchmark scripts: the machine, a Monte Carlo-like batch, timing.
 
-Every script calls :func:`use_host_devices` before importing JAX, so that a batch is split over
-the cores as ``jq.simulate_batch`` does when JAX sees several CPU devices.
+Every script builds its command line with :func:`parser` and calls :func:`start` (or
+:func:`use_host_devices`) before importing JAX, so that a batch is split over the cores as
+``jq.simulate_batch`` does when JAX sees several CPU devices.
 """
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import os
 import platform
@@ -14,6 +16,26 @@ import sys
 import time
 from collections.abc import Callable
 from typing import Any
+
+
+def parser(doc: str, quick: str, repeats: int = 3) -> argparse.ArgumentParser:
+    """The options every benchmark has: --quick (what it shrinks: ``quick``), --devices, --repeats."""
+    p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help=quick)
+    p.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
+    p.add_argument("--repeats", type=int, default=repeats)
+    return p
+
+
+def start(args: argparse.Namespace) -> dict[str, Any]:
+    """Ask for ``args.devices`` host devices, turn on float64 and print the machine; returns it."""
+    use_host_devices(args.devices)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    info = machine()
+    print_machine(info)
+    return info
 
 
 def use_host_devices(n: int | None = None) -> int:

@@ -26,7 +26,6 @@ float64 value as a check that the work is the same (the maximum relative differe
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -146,25 +145,18 @@ def diffrax_solver(horizon, in_axes):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="batch 256, T = 0.5 s, 2 scipy runs of 0.2 s")
+    parser = _common.parser(__doc__, "batch 256, T = 0.5 s, 2 scipy runs of 0.2 s")
     parser.add_argument("--batch", type=int, default=None, help="default 1024 (256 with --quick)")
     parser.add_argument("--T", type=float, default=None, help="horizon (s); default 2 (0.5 with --quick)")
     parser.add_argument("--scipy-samples", type=int, default=None, help="runs for solve_ivp (default 4, 2 quick)")
-    parser.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
-    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    _common.use_host_devices(args.devices)
+    _common.start(args)
 
-    import jax
     import numpy as np
-
-    jax.config.update("jax_enable_x64", True)
     import straightforward
 
     import jaxquad as jq
 
-    _common.print_machine(_common.machine())
     size = args.batch or (256 if args.quick else 1024)
     horizon = jq.Horizon(args.T or (0.5 if args.quick else 2.0), 1e-3)
     scipy_samples = args.scipy_samples or (2 if args.quick else 4)

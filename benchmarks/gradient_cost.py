@@ -34,18 +34,14 @@ def measure(kind: str, samples: int, T: float, dtype: str, repeats: int) -> dict
     from jaxquad import layout
     from jaxquad._pytree import replace
     from jaxquad.compiled import _spread
-    from jaxquad.rollout import metrics_rollout
 
     horizon = jq.Horizon(T, 1e-3)
     params, axes = _common.monte_carlo_batch(samples, dtype)
     flat_axes = tuple(layout.axes_leaves(axes))
     params = _spread(params, flat_axes)  # split the batch over the devices, as jq.simulate_batch does
-    treedef = jax.tree.structure(params)
 
     def objective(gains, params, remat):
-        with jax.numpy_rank_promotion("allow"):
-            minor = layout.to_batch_minor(replace(params, gains=gains), jax.tree.unflatten(treedef, flat_axes), samples)
-            m = metrics_rollout(minor, horizon, remat=remat)
+        m = layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat)
         return jnp.mean(m.pos_rmse**2 + m.pos_ultimate_smooth)
 
     if kind == "forward":
@@ -68,13 +64,10 @@ def measure(kind: str, samples: int, T: float, dtype: str, repeats: int) -> dict
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="64 samples, T = 2 s")
+    parser = _common.parser(__doc__, "64 samples, T = 2 s", repeats=1)
     parser.add_argument("--samples", type=int, default=None, help="default 256 (64 with --quick)")
     parser.add_argument("--T", type=float, default=None, help="horizon (s); default 20 (2 with --quick)")
     parser.add_argument("--dtype", choices=("float32", "float64"), default="float32")
-    parser.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
-    parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--measure", choices=("forward", "gradient"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     samples = args.samples or (64 if args.quick else 256)

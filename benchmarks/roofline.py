@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -115,20 +114,15 @@ def fma_ceiling(elements: int, dtype: str, chains: int, repeats: int) -> tuple[f
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="0.5 s horizon and smaller ceilings")
+    parser = _common.parser(__doc__, "0.5 s horizon and smaller ceilings")
     parser.add_argument("--batch", type=int, default=4096)
-    parser.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
-    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    _common.use_host_devices(args.devices)
+    _common.start(args)
 
     import jax
 
-    jax.config.update("jax_enable_x64", True)
     import jaxquad as jq
 
-    _common.print_machine(_common.machine())
     horizon = jq.Horizon(0.5 if args.quick else 2.0, 1e-3)
     n_matmul, n_fma = (1024, 1 << 20) if args.quick else (2048, 1 << 22)
     print(f"# fast path at batch {args.batch}, T = {horizon.T} s; ceilings: {len(jax.devices())} devices at once")

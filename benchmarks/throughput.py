@@ -12,7 +12,6 @@ device). ``--json`` writes {dtype: {batch: sample-steps/s}}.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -25,22 +24,13 @@ HEADERS = ["dtype", "batch", "compile (s)", "run (s)", "sample-steps/s", "peak R
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="batches 1, 1024, 4096 and a 0.5 s horizon")
+    parser = _common.parser(__doc__, "batches 1, 1024, 4096 and a 0.5 s horizon")
     parser.add_argument("--json", type=Path, help="write {dtype: {batch: sample-steps/s}} here")
-    parser.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
     parser.add_argument("--T", type=float, default=None, help="horizon (s); default 2 (0.5 with --quick)")
-    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    _common.use_host_devices(args.devices)
-
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+    _common.start(args)
     import jaxquad as jq
 
-    info = _common.machine()
-    _common.print_machine(info)
     batches = (1, 1024, 4096) if args.quick else BATCHES
     horizon = jq.Horizon(args.T or (0.5 if args.quick else 2.0), 1e-3)
     print(f"# metrics-only rollout, scenario A default preset, T = {horizon.T} s, dt = {horizon.dt} s")

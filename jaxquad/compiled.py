@@ -35,19 +35,7 @@ _trajectory = jax.jit(trajectory_rollout, static_argnames=("horizon", "save_ever
 @partial(jax.jit, static_argnames=("in_axes", "horizon", "unroll"))
 def _batch(params: Params, in_axes: Any, horizon: Horizon, unroll: int) -> Metrics:
     axes = jax.tree.unflatten(jax.tree.structure(params), in_axes)
-    size = batch_size(params, axes)
-    with jax.numpy_rank_promotion("allow"):  # shared (..., 1) leaves broadcast against (..., B)
-        minor = layout.to_batch_minor(params, axes, size)
-        return layout.metrics_to_batch_major(metrics_rollout(minor, horizon, unroll=unroll), size)
-
-
-def batch_size(params: Params, in_axes: Any) -> int:
-    """The common length of the batched leaves' batch axis (1 when none is batched)."""
-    pairs = zip(jax.tree.leaves(params), layout.axes_leaves(in_axes), strict=True)
-    sizes = {x.shape[a] for x, a in pairs if a is not None}
-    if len(sizes) > 1:
-        raise ValueError(f"in_axes: the batched leaves have leading axes of different lengths {sorted(sizes)}")
-    return sizes.pop() if sizes else 1
+    return layout.batch_metrics(params, axes, horizon, unroll=unroll)
 
 
 def simulate(params: Params, horizon: Horizon = DEFAULT_HORIZON, save_every: int = 10) -> tuple[Metrics, Trajectory]:

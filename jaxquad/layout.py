@@ -3,7 +3,9 @@
 Every core function takes components on the leading axes (a vector is (3,), a per-channel
 array (6, K)) and broadcasts over whatever trailing axes the parameters carry. Putting the
 batch last makes each component a contiguous (B,) row, so XLA fuses each step into loops
-over contiguous memory; ``vmap`` (batch first) gives the same numbers.
+over contiguous memory; ``vmap`` (batch first) gives the same numbers. :func:`batch_metrics`
+is the whole round trip, used by every batched entry point (``jq.simulate_batch``, the tuner,
+the attack).
 """
 
 from __future__ import annotations
@@ -16,6 +18,25 @@ import jax.numpy as jnp
 from jaxquad._pytree import replace
 from jaxquad.metrics import Metrics
 from jaxquad.params import Params
+from jaxquad.rollout import Horizon, metrics_rollout
+
+
+def batch_metrics(params: Params, in_axes: Any, horizon: Horizon, **options: Any) -> Metrics:
+    """``metrics_rollout(..., **options)`` of a batch (batched leaves with a leading axis where
+    ``in_axes`` is 0), run batch-minor; metrics with a leading batch axis, as ``vmap`` gives."""
+    size = batch_size(params, in_axes)
+    with jax.numpy_rank_promotion("allow"):  # shared (..., 1) leaves broadcast against (..., B)
+        minor = to_batch_minor(params, in_axes, size)
+        return metrics_to_batch_major(metrics_rollout(minor, horizon, **options), size)
+
+
+def batch_size(params: Params, in_axes: Any) -> int:
+    """The common length of the batched leaves' batch axis (1 when none is batched)."""
+    pairs = zip(jax.tree.leaves(params), axes_leaves(in_axes), strict=True)
+    sizes = {x.shape[a] for x, a in pairs if a is not None}
+    if len(sizes) > 1:
+        raise ValueError(f"in_axes: the batched leaves have leading axes of different lengths {sorted(sizes)}")
+    return sizes.pop() if sizes else 1
 
 
 def to_batch_minor(params: Params, in_axes: Any, size: int) -> Params:

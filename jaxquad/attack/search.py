@@ -29,7 +29,7 @@ from jaxquad._pytree import replace
 from jaxquad.attack.family import Bounds, Coordinates, project, sample, to_disturbance
 from jaxquad.metrics import Metrics
 from jaxquad.params import Params
-from jaxquad.rollout import Horizon, metrics_rollout
+from jaxquad.rollout import Horizon
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,14 +52,11 @@ class Result:
 
 def batch_metrics(x: Coordinates, params: Params, bounds: Bounds, horizon: Horizon, remat: bool) -> Metrics:
     """Metrics of a batch of members (leading axis R) under ``params``, run batch-minor."""
-    size = x.offset.shape[0]
     dist = jax.vmap(to_disturbance, in_axes=(0, None))(x, bounds)
     dist = replace(dist, pwc_duration=bounds.pwc_duration)
     shared = jax.tree.map(lambda _: None, params)
     in_axes = replace(shared, disturbance=replace(jax.tree.map(lambda _: 0, dist), pwc_duration=None))
-    with jax.numpy_rank_promotion("allow"):  # the batch-minor layout broadcasts (1,) against (3, 1)
-        batched = layout.to_batch_minor(replace(params, disturbance=dist), in_axes, size)
-        return layout.metrics_to_batch_major(metrics_rollout(batched, horizon, remat=remat), size)
+    return layout.batch_metrics(replace(params, disturbance=dist), in_axes, horizon, remat=remat)
 
 
 _forward = jax.jit(partial(batch_metrics, remat=False), static_argnames="horizon")

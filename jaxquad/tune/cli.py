@@ -66,14 +66,13 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
 
     start = time.perf_counter()
     raw, final, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress)
-    gradient_s = sum(h["wall_s"] - (history[i - 1]["wall_s"] if i else 0.0) for i, h in enumerate(history))
     tuned = problem.space.gains(raw, problem.base)
     command = f"jaxquad tune {config.name} ({config.train}, {config.steps} steps)"
     save_gains(tuned, out / "tuned_gains.toml", header=f"gradient-tuned gains: {command}")
     rollouts = [h["rollouts"] for h in history] + [history[-1]["rollouts"] + problem.n_samples]
     curves = {"gradient (Adam)": (rollouts, _best_so_far([h["objective"] for h in history] + [final]))}
     gain_sets = {"table2": problem.base, "gradient": tuned}
-    methods = {"gradient": {"rollouts": history[-1]["rollouts"], "wall_s": gradient_s, "objective": final}}
+    methods = {"gradient": {"rollouts": history[-1]["rollouts"], "wall_s": history[-1]["wall_s"], "objective": final}}
     if baselines:
         budget = int(config.baselines.budget_factor * history[-1]["rollouts"])
         for name, search in (

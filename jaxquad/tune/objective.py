@@ -22,10 +22,9 @@ import jax.numpy as jnp
 
 from jaxquad import layout
 from jaxquad._pytree import pytree_dataclass, replace
-from jaxquad.compiled import batch_size
 from jaxquad.metrics import Metrics
 from jaxquad.params import Gains, Params
-from jaxquad.rollout import Horizon, metrics_rollout
+from jaxquad.rollout import Horizon
 
 
 @pytree_dataclass
@@ -69,10 +68,7 @@ def batch_metrics(
     """Metrics of a batch of samples (leading axis where ``in_axes`` is 0) all flown with
     ``gains`` (shared, unbatched), run in the batch-minor layout (jaxquad.layout)."""
     axes = replace(in_axes, gains=jax.tree.map(lambda _: None, gains))
-    size = batch_size(params, axes)
-    with jax.numpy_rank_promotion("allow"):  # shared (..., 1) leaves broadcast against (..., B)
-        minor = layout.to_batch_minor(replace(params, gains=gains), axes, size)
-        return layout.metrics_to_batch_major(metrics_rollout(minor, horizon, remat=remat, truncate=truncate), size)
+    return layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat, truncate=truncate)
 
 
 def objective(
