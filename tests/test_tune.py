@@ -9,6 +9,7 @@ import json
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -17,7 +18,8 @@ import jaxquad as jq
 from jaxquad.cli import main
 from jaxquad.gains_io import load_gains
 from jaxquad.tune.config import load_tune_config
-from jaxquad.tune.problem import make_problem
+from jaxquad.tune.objective import batch_metrics, sample_cost
+from jaxquad.tune.problem import make_problem, smoothing_offsets
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
 from jaxquad.tune.train import gradient_tune
 
@@ -68,7 +70,10 @@ def problem(tmp_path_factory):
 
 def test_objective_gradient_matches_central_differences(problem):
     _, p = problem
-    raw = p.space.raw(p.base)
+    _check_gradient(p, p.space.raw(p.base))
+
+
+def _check_gradient(p, raw):
     (value, _), grads = p.value_and_grad(raw, p.params)
     rng = np.random.default_rng(0)
     direction = {k: jnp.asarray(rng.standard_normal(v.shape)) for k, v in raw.items()}
@@ -206,3 +211,58 @@ def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
     assert main(["tune", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
     assert "missing.toml" in capsys.readouterr().err
+
+
+def test_sample_clip_caps_each_samples_relative_sensitivity(tmp_path):
+    plain = make_problem(_config(tmp_path))
+    raw = plain.space.raw(plain.base)
+    (value, _), grads = plain.value_and_grad(raw, plain.params)
+    (same, _), loose = make_problem(_config(tmp_path, sample_clip=1e12)).value_and_grad(raw, plain.params)
+    (_, _), tight = make_problem(_config(tmp_path, sample_clip=1e-3)).value_and_grad(raw, plain.params)
+    assert float(same) == float(value)
+    for k in raw:  # a cap no sample reaches leaves the objective's gradient
+        np.testing.assert_allclose(loose[k], grads[k], rtol=1e-12, atol=0)
+    norm = float(optax.tree.norm(tight))  # |sum_i g_i / n| <= k mean_i J_i = k objective
+    assert 0 < norm <= 1e-3 * float(value) * (1 + 1e-9) < float(optax.tree.norm(grads))
+
+
+def test_smoothing_flies_each_sample_with_its_own_fixed_gain_offset(tmp_path):
+    config = _config(tmp_path, smoothing=0.3)
+    p = make_problem(config)
+    raw = p.space.raw(p.base)
+    offsets = smoothing_offsets(p.space, p.base, config.train_samples, 0.3, "float64")
+    again = smoothing_offsets(p.space, p.base, config.train_samples, 0.3, "float64")
+    costs = []
+    for i in range(config.train_samples):  # sample i alone, flown with raw + offset_i
+        np.testing.assert_array_equal(offsets["attitude.c"][i], again["attitude.c"][i])
+        gains = p.space.gains({k: raw[k] + offsets[k][i] for k in raw}, p.base)
+        one = jax.tree.map(lambda x, a, i=i: x if a is None else x[i], p.params, p.in_axes, is_leaf=lambda x: x is None)
+        m = batch_metrics(gains, one, jax.tree.map(lambda _: None, p.in_axes), p.horizon, remat=False)
+        costs.append(float(sample_cost(m, p.weights)[0]))
+    value = float(p.values({k: v[None] for k, v in raw.items()}, p.params)[0])
+    assert value == pytest.approx(np.mean(costs), rel=1e-10)
+    assert abs(value - float(make_problem(_config(tmp_path)).values({k: v[None] for k, v in raw.items()},
+                                                                    p.params)[0])) > 1e-6  # fmt: skip
+
+
+def test_smoothed_objective_gradient_matches_central_differences(tmp_path):
+    p = make_problem(_config(tmp_path, smoothing=0.3))
+    _check_gradient(p, p.space.raw(p.base))
+
+
+def test_backtracking_returns_to_the_best_iterate_with_a_shorter_step(problem, tmp_path):
+    config, p = problem
+    config = config.model_copy(update={"backtrack": 0.5, "steps": 5})
+    seen = []
+
+    def spiking(raw, params):  # the third iterate lands on a spike of the objective
+        seen.append(raw)
+        (value, metrics), grads = p.value_and_grad(raw, params)
+        return (value + (1e6 if len(seen) == 3 else 0.0), metrics), grads
+
+    _, _, history = gradient_tune(dataclasses.replace(p, value_and_grad=spiking), config, tmp_path, "h",
+                                  progress=False)  # fmt: skip
+    assert [h["rejected"] for h in history] == [False, False, True, False, False]
+    assert [h["scale"] for h in history] == [1.0, 1.0, 0.5, 0.5, 0.5]
+    for k in seen[0]:  # the iterate after the spike: the best (the second) plus half the step taken from it
+        np.testing.assert_allclose(seen[3][k], seen[1][k] + 0.5 * (seen[2][k] - seen[1][k]), rtol=1e-12)

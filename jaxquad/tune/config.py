@@ -11,6 +11,10 @@ range is a ``ValueError`` naming the key, before any compute.
     schedule = "cosine"       # or "constant"; warmup steps first
     warmup = 5
     clip_norm = 1.0           # global gradient-norm clip
+    sample_clip = 3.0         # cap on each sample's |d log J_i / d raw|; 0: the plain gradient
+    smoothing = 0.2           # sample i flies raw gains + smoothing N(0, 1) (fixed offsets); 0: none
+    backtrack = 0.5           # an iterate worse than the best by > backtrack_tolerance: back, step x 0.5
+    backtrack_tolerance = 0.1 # relative; backtrack = 0: off
     truncate = 0.0            # s; > 0: gradients truncated to segments of this length
     cvar = 0.0                # 0: mean over samples; in (0, 1): mean of the worst fraction
     checkpoint_every = 5
@@ -91,6 +95,10 @@ class TuneConfig(_Strict):
     schedule: Literal["constant", "cosine"] = "cosine"
     warmup: Annotated[int, pydantic.Field(ge=0)] = 5
     clip_norm: Positive = 1.0
+    sample_clip: NonNegative = 0.0
+    smoothing: NonNegative = 0.0
+    backtrack: Annotated[float, pydantic.Field(ge=0, lt=1)] = 0.0
+    backtrack_tolerance: NonNegative = 0.1
     truncate: NonNegative = 0.0
     cvar: Annotated[float, pydantic.Field(ge=0, lt=1)] = 0.0
     checkpoint_every: Count = 5

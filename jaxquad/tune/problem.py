@@ -12,13 +12,15 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxquad as jq
+from jaxquad import layout
+from jaxquad._pytree import get_path, replace
 from jaxquad.gains_io import gains_from_dict
 from jaxquad.params import Gains, Params
 from jaxquad.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig, load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig
-from jaxquad.tune.objective import Weights, objective
+from jaxquad.tune.objective import Weights, aggregate, sample_cost
 from jaxquad.tune.space import Range, Space, check_range, default_range
 
 Raw = dict[str, jax.Array]
@@ -35,7 +37,7 @@ class Problem:
     horizon: Horizon
     weights: Weights
     cvar: float
-    value_and_grad: Any  # raw -> ((objective, metrics), d objective / d raw)
+    value_and_grad: Any  # raw -> ((objective, metrics), d objective / d raw, per-sample capped)
     values: Any  # raws stacked on a leading candidate axis -> objectives (forward only)
 
     @property
@@ -74,11 +76,61 @@ def make_problem(config: TuneConfig) -> Problem:
     space = make_space(config, base)
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
     horizon = sweep.horizon
-    loss = partial(_loss, space, base, in_axes, weights, horizon, config.cvar)
-    value_and_grad = jax.jit(jax.value_and_grad(partial(loss, remat=True, truncate=config.truncate), has_aux=True))
-    values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p, remat=False)[0], in_axes=(0, None)))
+    offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
+    bound = dict(space=space, base=base, in_axes=in_axes, weights=weights, horizon=horizon, offsets=offsets)
+    value_and_grad = jax.jit(
+        partial(_value_and_grad, **bound, cvar=config.cvar, sample_clip=config.sample_clip, truncate=config.truncate)
+    )
+    values = jax.jit(jax.vmap(partial(_value, **bound, cvar=config.cvar), in_axes=(0, None)))
     return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
 
 
-def _loss(space, base, in_axes, weights, horizon, cvar, raw: Raw, params: Params, remat: bool, truncate: float = 0.0):
-    return objective(space.gains(raw, base), params, in_axes, weights, horizon, cvar, remat, truncate)
+def smoothing_offsets(space: Space, base: Gains, size: int, smoothing: float, dtype: str) -> Raw:
+    """Sample i's fixed offset smoothing * N(0, 1) of every raw gain (numpy generator, seed 0):
+    sample i is flown with raw + offset_i, so the objective is a fixed, deterministic estimate
+    of the mean over gain perturbations of that size, which rewards gain sets with margins
+    rather than ones on the edge of a limit cycle."""
+    rng = np.random.default_rng(0)
+    return {
+        path: jnp.asarray(smoothing * rng.standard_normal((size, *np.shape(get_path(base, path)))), dtype)
+        for path in space.paths
+    }
+
+
+def sample_costs(space, base, in_axes, weights, horizon, copies: Raw, params: Params, remat: bool, truncate: float):
+    """(J_i, metrics) of every sample i flown with its own raw gains ``copies`` (leading axis)."""
+    gains = jax.vmap(space.gains, in_axes=(0, None))(copies, base)
+    axes = replace(in_axes, gains=jax.tree.map(lambda _: 0, gains))
+    m = layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat, truncate=truncate)
+    return sample_cost(m, weights), m
+
+
+def _value(raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, offsets, cvar) -> jax.Array:
+    """The objective of the raw gains (forward only)."""
+    copies = {k: jnp.broadcast_to(raw[k], offsets[k].shape) + offsets[k] for k in raw}
+    return aggregate(sample_costs(space, base, in_axes, weights, horizon, copies, params, False, 0.0)[0], cvar)
+
+
+def _value_and_grad(
+    raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, offsets, cvar, sample_clip, truncate
+) -> tuple[tuple[jax.Array, Any], Raw]:
+    """((objective, metrics), gradient) of the raw gains, from every sample's own gradient g_i
+    (one reverse pass through a copy of the gains per sample). The gradient is the objective's,
+    sum_i w_i g_i with w_i = d objective / d J_i, except that with ``sample_clip`` = k > 0 each
+    g_i is scaled down to |g_i| <= k J_i: a sample's relative sensitivity |d log J_i / d raw|
+    is capped at k, so the few samples whose gradient explodes through a chaotic stretch of
+    their rollout (norms of 1e5-1e15 at costs of order 1) cannot steer the step."""
+    size = layout.batch_size(params, in_axes)
+
+    def total(copies: Raw):
+        costs, m = sample_costs(space, base, in_axes, weights, horizon, copies, params, True, truncate)
+        return jnp.sum(costs), (costs, m)
+
+    copies = {k: jnp.broadcast_to(raw[k], offsets[k].shape) + offsets[k] for k in raw}
+    per_sample, (costs, m) = jax.grad(total, has_aux=True)(copies)
+    value, weight = jax.value_and_grad(aggregate)(costs, cvar)
+    if sample_clip > 0:
+        norm = jnp.sqrt(sum(jnp.sum(g.reshape(size, -1) ** 2, axis=1) for g in per_sample.values()))
+        cap = sample_clip * costs
+        weight = weight * jnp.where(norm > cap, cap / norm, 1.0)
+    return (value, m), {k: jnp.tensordot(weight, g, axes=1) for k, g in per_sample.items()}
