@@ -219,9 +219,10 @@ def test_sample_clip_caps_each_samples_relative_sensitivity(tmp_path):
     (value, _), grads = plain.value_and_grad(raw, plain.params)
     (same, _), loose = make_problem(_config(tmp_path, sample_clip=1e12)).value_and_grad(raw, plain.params)
     (_, _), tight = make_problem(_config(tmp_path, sample_clip=1e-3)).value_and_grad(raw, plain.params)
-    assert float(same) == float(value)
-    for k in raw:  # a cap no sample reaches leaves the objective's gradient
-        np.testing.assert_allclose(loose[k], grads[k], rtol=1e-12, atol=0)
+    assert float(same) == pytest.approx(float(value), rel=1e-12)
+    scale = float(optax.tree.norm(grads))
+    for k in raw:  # a cap no sample reaches: the per-sample path gives the shared-gains gradient
+        np.testing.assert_allclose(loose[k], grads[k], rtol=1e-9, atol=1e-12 * scale)
     norm = float(optax.tree.norm(tight))  # |sum_i g_i / n| <= k mean_i J_i = k objective
     assert 0 < norm <= 1e-3 * float(value) * (1 + 1e-9) < float(optax.tree.norm(grads))
 

@@ -20,7 +20,7 @@ from jaxquad.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig, load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig
-from jaxquad.tune.objective import Weights, aggregate, sample_cost
+from jaxquad.tune.objective import Weights, aggregate, objective, sample_cost
 from jaxquad.tune.space import Range, Space, check_range, default_range
 
 Raw = dict[str, jax.Array]
@@ -78,10 +78,14 @@ def make_problem(config: TuneConfig) -> Problem:
     horizon = sweep.horizon
     offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
     bound = dict(space=space, base=base, in_axes=in_axes, weights=weights, horizon=horizon, offsets=offsets)
-    value_and_grad = jax.jit(
-        partial(_value_and_grad, **bound, cvar=config.cvar, sample_clip=config.sample_clip, truncate=config.truncate)
-    )
-    values = jax.jit(jax.vmap(partial(_value, **bound, cvar=config.cvar), in_axes=(0, None)))
+    if config.sample_clip > 0 or config.smoothing > 0:
+        options = dict(cvar=config.cvar, sample_clip=config.sample_clip, truncate=config.truncate)
+        value_and_grad = jax.jit(partial(_value_and_grad, **bound, **options))
+        values = jax.jit(jax.vmap(partial(_value, **bound, cvar=config.cvar), in_axes=(0, None)))
+    else:  # shared gains: the same numbers, summed in the order that produced gains/robust_tuned.toml
+        loss = partial(_loss, space, base, in_axes, weights, horizon, config.cvar)
+        value_and_grad = jax.jit(jax.value_and_grad(partial(loss, remat=True, truncate=config.truncate), has_aux=True))
+        values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p, remat=False)[0], in_axes=(0, None)))
     return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
 
 
@@ -134,3 +138,7 @@ def _value_and_grad(
         cap = sample_clip * costs
         weight = weight * jnp.where(norm > cap, cap / norm, 1.0)
     return (value, m), {k: jnp.tensordot(weight, g, axes=1) for k, g in per_sample.items()}
+
+
+def _loss(space, base, in_axes, weights, horizon, cvar, raw: Raw, params: Params, remat: bool, truncate: float = 0.0):
+    return objective(space.gains(raw, base), params, in_axes, weights, horizon, cvar, remat, truncate)
