@@ -36,10 +36,12 @@ def main() -> int:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    import jaxquad as jq
     import jaxquad.plots  # noqa: F401  (Agg backend)
     from jaxquad._pytree import replace
     from jaxquad.gains_io import load_gains
-    from jaxquad.rollout import trajectory_rollout
+    from jaxquad.sweep.config import load_config
+    from jaxquad.sweep.sampling import sample_one
     from jaxquad.tune.config import load_tune_config
     from jaxquad.tune.problem import make_problem, sample_costs
 
@@ -49,9 +51,8 @@ def main() -> int:
     raw = problem.space.raw(load_gains(args.gains, "float64"))
 
     def costs(copies):
-        c, m = sample_costs(problem.space, problem.base, problem.in_axes, problem.weights, problem.horizon, copies,
+        return sample_costs(problem.space, problem.base, problem.in_axes, problem.weights, problem.horizon, copies,
                             problem.params, False, 0.0)  # fmt: skip
-        return c, m
 
     def copies_of(r):
         return {k: jnp.broadcast_to(v, (n, *v.shape)) for k, v in r.items()}
@@ -94,11 +95,10 @@ def main() -> int:
     worst = int(np.argmax(ratio.max(0)))
     k = int(np.argmax(ratio[:, worst]))
     calm = int(np.argmin(np.abs(steps - steps[k]) + 1e9 * (ratio[:, worst] > 2)))
-    one = jax.tree.map(lambda x, a: x if a is None else x[worst], problem.params, problem.in_axes,
-                       is_leaf=lambda x: x is None)  # fmt: skip
+    one = sample_one(load_config(config.resolve(config.train)), worst, "float64")  # training sample i is index i
     for idx, style in ((calm, "-"), (k, "--")):
         gains = problem.space.gains({key: raw[key] + steps[idx] * direction[key] for key in raw}, problem.base)
-        _, tr = trajectory_rollout(replace(one, gains=gains), problem.horizon, save_every=10)
+        _, tr = jq.simulate(replace(one, gains=gains), problem.horizon, save_every=10)
         e = np.linalg.norm(np.asarray(tr.state.plant.p) - np.asarray(tr.outputs.ref.p), axis=-1)
         ax1.semilogy(np.asarray(tr.t), e, style, label=f"step {steps[idx]:.3f}: J = {all_costs[idx, worst]:.3g}")
     ax1.set(xlabel="t (s)", ylabel="|e_p| (m)", title=f"training sample {worst}")

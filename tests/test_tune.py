@@ -17,6 +17,8 @@ from hypothesis import strategies as st
 import jaxquad as jq
 from jaxquad.cli import main
 from jaxquad.gains_io import load_gains
+from jaxquad.sweep.config import load_config
+from jaxquad.sweep.sampling import sample_one
 from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
 from jaxquad.tune.problem import make_problem, smoothing_offsets
@@ -237,7 +239,7 @@ def test_smoothing_flies_each_sample_with_its_own_fixed_gain_offset(tmp_path):
     for i in range(config.train_samples):  # sample i alone, flown with raw + offset_i
         np.testing.assert_array_equal(offsets["attitude.c"][i], again["attitude.c"][i])
         gains = p.space.gains({k: raw[k] + offsets[k][i] for k in raw}, p.base)
-        one = jax.tree.map(lambda x, a, i=i: x if a is None else x[i], p.params, p.in_axes, is_leaf=lambda x: x is None)
+        one = sample_one(load_config(config.resolve(config.train)), i, "float64")  # training sample i is index i
         m = batch_metrics(gains, one, jax.tree.map(lambda _: None, p.in_axes), p.horizon, remat=False)
         costs.append(float(sample_cost(m, p.weights)[0]))
     value = float(p.values({k: v[None] for k, v in raw.items()}, p.params)[0])

@@ -63,11 +63,18 @@ def aggregate(costs: jax.Array, cvar: float) -> jax.Array:
 
 
 def batch_metrics(
-    gains: Gains, params: Params, in_axes: Any, horizon: Horizon, remat: bool, truncate: float = 0.0
+    gains: Gains,
+    params: Params,
+    in_axes: Any,
+    horizon: Horizon,
+    remat: bool,
+    truncate: float = 0.0,
+    gains_axis: int | None = None,
 ) -> Metrics:
-    """Metrics of a batch of samples (leading axis where ``in_axes`` is 0) all flown with
-    ``gains`` (shared, unbatched), run in the batch-minor layout (jaxquad.layout)."""
-    axes = replace(in_axes, gains=jax.tree.map(lambda _: None, gains))
+    """Metrics of a batch of samples (leading axis where ``in_axes`` is 0) flown with ``gains``:
+    shared (unbatched), or with ``gains_axis`` = 0 one gain set per sample on a leading axis;
+    run in the batch-minor layout (jaxquad.layout)."""
+    axes = replace(in_axes, gains=jax.tree.map(lambda _: gains_axis, gains))
     return layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat, truncate=truncate)
 
 

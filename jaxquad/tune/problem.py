@@ -13,14 +13,14 @@ import numpy as np
 
 import jaxquad as jq
 from jaxquad import layout
-from jaxquad._pytree import get_path, replace
+from jaxquad._pytree import get_path
 from jaxquad.gains_io import gains_from_dict
 from jaxquad.params import Gains, Params
 from jaxquad.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig, load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig
-from jaxquad.tune.objective import Weights, aggregate, objective, sample_cost
+from jaxquad.tune.objective import Weights, aggregate, batch_metrics, objective, sample_cost
 from jaxquad.tune.space import Range, Space, check_range, default_range
 
 Raw = dict[str, jax.Array]
@@ -104,8 +104,7 @@ def smoothing_offsets(space: Space, base: Gains, size: int, smoothing: float, dt
 def sample_costs(space, base, in_axes, weights, horizon, copies: Raw, params: Params, remat: bool, truncate: float):
     """(J_i, metrics) of every sample i flown with its own raw gains ``copies`` (leading axis)."""
     gains = jax.vmap(space.gains, in_axes=(0, None))(copies, base)
-    axes = replace(in_axes, gains=jax.tree.map(lambda _: 0, gains))
-    m = layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat, truncate=truncate)
+    m = batch_metrics(gains, params, in_axes, horizon, remat, truncate, gains_axis=0)
     return sample_cost(m, weights), m
 
 

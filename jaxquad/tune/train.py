@@ -123,9 +123,12 @@ def gradient_tune(
         (value, metrics), grads = problem.value_and_grad(state.raw, problem.params)
         value = float(value)
         lowest = _lowest(state.history)
+        improved = np.isfinite(value) and value < lowest
         skipped = not (np.isfinite(value) and _finite(grads))
         rejected = config.backtrack > 0 and step > 0 and not (value <= lowest * (1 + config.backtrack_tolerance))
         grad_norm = float(optax.tree.norm(grads)) if not skipped else float("nan")
+        if improved:
+            state.best = state.raw
         if rejected:
             state.scale *= config.backtrack
             state.best_step = jax.tree.map(lambda d: config.backtrack * d, state.best_step)
@@ -134,11 +137,9 @@ def gradient_tune(
             with jax.numpy_dtype_promotion("standard"):  # optax mixes Python scalars with int32 step counts
                 updates, state.opt_state = update(grads, state.opt_state, state.raw)
                 updates = jax.tree.map(lambda u: state.scale * u, updates)
-            if value < lowest:
-                state.best, state.best_step = state.raw, updates
+            if improved:
+                state.best_step = updates
             state.raw = optax.apply_updates(state.raw, updates)
-        elif np.isfinite(value) and value < lowest:
-            state.best = state.raw
         row = {
             "step": step, "objective": value, "grad_norm": grad_norm, "skipped": skipped, "rejected": rejected,
             "scale": state.scale, "train_success": float(np.mean(np.asarray(metrics.success))),
