@@ -1,0 +1,202 @@
+"""Why no local tuner reaches the CMA-ES objective: two basins, and gradient estimators compared.
+
+On the training objective of a tune config (default tuning/robust.toml: 64 samples, float32,
+the objective ``jaxquad tune`` descends), three measurements:
+
+1. Lines: the objective on 21 points of the straight line between two gain sets in the raw
+   space of the reparametrisation (Table 2 -> the CMA-ES best, gradient-tuned -> CMA-ES).
+2. Pathwise gradient inside the CMA-ES basin: the tuner's own gradient (clip + Adam, constant
+   rate) from the point ``--inside`` of the way from the gradient-tuned set to the CMA-ES set.
+3. Estimators that see jumps, from Table 2, Adam until the plain run's budget of rollouts
+   (``steps`` x ``train_samples`` of the config, 2,560) is spent:
+   - zeroth order: sample i flies raw +- sigma eps_i (antithetic, eps_i ~ N(0, 1) per step),
+     g = mean_i (J_i(+) - J_i(-)) / (2 sigma) eps_i; 3 rollouts per sample and step (the
+     third gives the objective at the iterate, which picks the best one);
+   - mixed first/zeroth order (after Suh et al. 2022): sample i's pathwise gradient g_i at raw
+     where it predicts the finite difference to raw + sigma eps_i within ``--tol`` (relative),
+     else the zeroth-order term (J_i(+) - J_i) / sigma eps_i; 2 rollouts per sample and step
+     (one with a reverse pass, which also gives the objective).
+
+    python benchmarks/tune_estimators.py [--quick] [--out out/estimators]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import machine, parser, print_machine, table  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ZEROTH = [  # (sigma, learning rate, Adam b1, schedule)
+    (0.1, 0.1, 0.9, "cosine"),
+    (0.1, 0.05, 0.0, "cosine"),
+    (0.1, 0.3, 0.0, "constant"),
+    (0.5, 0.3, 0.0, "constant"),
+]
+
+
+def main() -> int:
+    p = parser(__doc__, "a budget of 256 rollouts, 1 step inside the basin", repeats=1)
+    p.add_argument("--config", type=Path, default=ROOT / "tuning" / "robust.toml")
+    p.add_argument("--tuned", type=Path, default=ROOT / "gains" / "robust_tuned.toml")
+    p.add_argument("--cma", type=Path, default=ROOT / "gains" / "robust_cma_es.toml")
+    p.add_argument("--inside", type=float, default=0.3, help="start of part 2 on the tuned -> CMA-ES line")
+    p.add_argument("--inside-rate", type=float, default=0.03)
+    p.add_argument("--sigma", type=float, default=0.05, help="perturbation of the mixed estimator (raw units)")
+    p.add_argument("--tol", type=float, default=0.5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=ROOT / "out" / "estimators")
+    args = p.parse_args()
+    print_machine(machine())  # as `jaxquad tune` runs it: one device, float32 unless the config says float64
+
+    import jax
+    import jax.numpy as jnp
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import optax
+
+    import jaxquad.plots  # noqa: F401  (Agg backend)
+    from jaxquad.gains_io import load_gains
+    from jaxquad.tune.config import load_tune_config
+    from jaxquad.tune.problem import make_problem, sample_costs
+    from jaxquad.tune.train import optimizer
+
+    config = load_tune_config(args.config)
+    problem = make_problem(config)
+    n, space = problem.n_samples, problem.space
+    budget = 256 if args.quick else config.steps * n
+    raws = {"Table 2": space.raw(problem.base)}
+    for name, path in (("gradient", args.tuned), ("CMA-ES", args.cma)):
+        raws[name] = space.raw(load_gains(path, config.dtype))
+
+    def costs(copies, remat=False):
+        return sample_costs(space, problem.base, problem.in_axes, problem.weights, problem.horizon, copies,
+                            problem.params, remat, 0.0)[0]  # fmt: skip
+
+    forward = jax.jit(costs)
+    per_sample_grad = jax.jit(jax.value_and_grad(lambda c: (lambda j: (jnp.sum(j), j))(costs(c, True)), has_aux=True))
+
+    def copies_of(raw):
+        return {k: jnp.broadcast_to(v, (n, *v.shape)) for k, v in raw.items()}
+
+    def along(a, b, t):
+        return {k: (1 - t) * a[k] + t * b[k] for k in a}
+
+    # 1. lines between gain sets
+    ts = np.linspace(0.0, 1.0, 21)
+    lines = {}
+    for a, b in (("Table 2", "CMA-ES"), ("gradient", "CMA-ES")):
+        candidates = {k: jnp.stack([along(raws[a], raws[b], t)[k] for t in ts]) for k in raws[a]}
+        lines[f"{a} -> {b}"] = np.asarray(problem.values(candidates, problem.params), np.float64)
+    distance = {name: float(np.sqrt(sum(np.sum((np.asarray(r[k]) - np.asarray(raws["Table 2"][k])) ** 2) for k in r)))
+                for name, r in raws.items()}  # fmt: skip
+    print("\n## 1. The objective on straight lines between gain sets (raw distance from Table 2: "
+          + ", ".join(f"{k} {v:.2f}" for k, v in distance.items()) + ")\n")  # fmt: skip
+    header = ["line", *[f"{t:.2f}" for t in ts[::2]]]
+    print(table(header, [[k, *[f"{x:.3g}" for x in v[::2]]] for k, v in lines.items()]))
+    for k, v in lines.items():
+        print(f"{k}: highest {v[1:-1].max():.3g} at t = {ts[1:-1][np.argmax(v[1:-1])]:.2f}; lowest {v.min():.4f} "
+              f"at t = {ts[np.argmin(v)]:.2f}; falling to it from t = {ts[_falling_from(v)]:.2f}")  # fmt: skip
+
+    # 2. the tuner's pathwise gradient inside the CMA-ES basin
+    inside = config.model_copy(update={"schedule": "constant", "warmup": 0, "learning_rate": args.inside_rate})
+    opt = optimizer(inside)
+    raw = along(raws["gradient"], raws["CMA-ES"], args.inside)
+    state, rows = opt.init(raw), []
+    for step in range(1 if args.quick else 5):
+        t0 = time.perf_counter()
+        (value, _), grads = problem.value_and_grad(raw, problem.params)
+        with jax.numpy_dtype_promotion("standard"):
+            updates, state = opt.update(grads, state, raw)
+        raw = optax.apply_updates(raw, updates)
+        norm = float(optax.tree.norm(grads))
+        rows.append([step, f"{float(value):.4f}", f"{norm:.3g}", f"{time.perf_counter() - t0:.1f}"])
+    print(f"\n## 2. Pathwise gradient from t = {args.inside} on the gradient -> CMA-ES line (clip + Adam, "
+          f"rate {args.inside_rate})\n")  # fmt: skip
+    print(table(["step", "objective", "|gradient|", "s"], rows))
+
+    # 3. estimators that see jumps, from Table 2
+    def zeroth(raw, rng, sigma):
+        eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
+        plus, minus = ({k: raw[k] + jnp.asarray(s * sigma * e, raw[k].dtype) for k, e in eps.items()} for s in (1, -1))
+        c0 = np.asarray(forward(copies_of(raw)), np.float64)
+        d = (np.asarray(forward(plus), np.float64) - np.asarray(forward(minus), np.float64)) / (2 * sigma)
+        return c0, {k: np.tensordot(d, e, axes=1) / n for k, e in eps.items()}, 3 * n, n
+
+    def mixed(raw, rng, sigma):
+        (_, c0), g = per_sample_grad(copies_of(raw))
+        c0 = np.asarray(c0, np.float64)
+        eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
+        c1 = np.asarray(forward({k: raw[k] + jnp.asarray(sigma * e, raw[k].dtype) for k, e in eps.items()}), np.float64)
+        predicted = sigma * sum(np.sum(np.asarray(g[k], np.float64).reshape(n, -1) * e.reshape(n, -1), 1)
+                                for k, e in eps.items())  # fmt: skip
+        actual = c1 - c0
+        trusted = np.abs(predicted - actual) <= args.tol * np.abs(actual) + 1e-3 * c0
+        zo = np.where(trusted, 0.0, actual / sigma)
+        grads = {k: (np.tensordot(trusted.astype(float), np.asarray(g[k], np.float64), 1) + np.tensordot(zo, e, 1)) / n
+                 for k, e in eps.items()}  # fmt: skip
+        return c0, grads, 2 * n, int(trusted.sum())
+
+    def adam(rate, b1, schedule):
+        def make(steps):
+            return optax.adam(optax.cosine_decay_schedule(rate, steps) if schedule == "cosine" else rate, b1=b1)
+
+        return make
+
+    runs = [(f"zeroth order, sigma {s}, rate {r}, b1 {b}, {sch}", zeroth, s, 3 * n, adam(r, b, sch))
+            for s, r, b, sch in ZEROTH]  # fmt: skip
+    runs.append((f"mixed, sigma {args.sigma}, tol {args.tol}, the tuner's optimiser", mixed, args.sigma, 2 * n,
+                 lambda steps: optimizer(config.model_copy(update={"steps": steps}))))  # fmt: skip
+    results, curves = [], {}
+    for name, estimator, sigma, per_step, make_optimizer in runs:
+        steps = budget // per_step
+        rng, raw, opt = np.random.default_rng(args.seed), raws["Table 2"], make_optimizer(steps)
+        state, best, spent, curve, extra, t0 = opt.init(raw), np.inf, 0, [], [], time.perf_counter()
+        for _ in range(steps):
+            c0, grads, rollouts, info = estimator(raw, rng, sigma)
+            best, spent = min(best, float(c0.mean())), spent + rollouts
+            curve.append((spent, best))
+            extra.append(info)
+            grads = {k: jnp.asarray(g, raw[k].dtype) for k, g in grads.items()}
+            with jax.numpy_dtype_promotion("standard"):
+                updates, state = opt.update(grads, state, raw)
+            raw = optax.apply_updates(raw, updates)
+        curves[name] = np.array(curve)
+        at512 = min([b for r, b in curve if r <= 512], default=np.inf)
+        note = f"trusted {min(extra)}-{max(extra)} of {n}" if estimator is mixed else ""
+        results.append([name, f"{at512:.4g}", f"{best:.4g}", steps, spent, f"{time.perf_counter() - t0:.0f}", note])
+        print(f"{name}: best {best:.4g} in {spent} rollouts", flush=True)
+    print(f"\n## 3. From Table 2 ({lines['Table 2 -> CMA-ES'][0]:.4g}), a budget of {budget} rollouts each\n")
+    print(table(["estimator", "best by 512 rollouts", "best", "steps", "rollouts", "s", ""], results))
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 3.8))
+    for k, v in lines.items():
+        ax0.semilogy(ts, v, "o-", ms=3, label=k)
+    ax0.set(xlabel="t along the line (raw space)", ylabel="training objective")
+    for k, c in curves.items():
+        ax1.semilogy(c[:, 0], c[:, 1], "o-", ms=3, label=k)
+    ax1.axhline(lines["gradient -> CMA-ES"][-1], color="k", ls="--", lw=0.8, label="CMA-ES best")
+    ax1.set(xlabel="rollouts", ylabel="best objective so far")
+    for ax in (ax0, ax1):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.savefig(args.out / "estimators.png", dpi=110, bbox_inches="tight")
+    print(f"\nfigure: {args.out / 'estimators.png'}")
+    return 0
+
+
+def _falling_from(values: Sequence[float]) -> int:
+    """The first index from which the values fall without a rise to their minimum."""
+    i = min(range(len(values)), key=values.__getitem__)
+    while i > 0 and values[i - 1] >= values[i]:
+        i -= 1
+    return i
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
