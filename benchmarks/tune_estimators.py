@@ -5,8 +5,9 @@ the objective ``jaxquad tune`` descends), three measurements:
 
 1. Lines: the objective on 21 points of the straight line between two gain sets in the raw
    space of the reparametrisation (Table 2 -> the CMA-ES best, gradient-tuned -> CMA-ES).
-2. Pathwise gradient inside the CMA-ES basin: the tuner's own gradient (clip + Adam, constant
-   rate) from the point ``--inside`` of the way from the gradient-tuned set to the CMA-ES set.
+2. Inside the CMA-ES basin, from the point ``--inside`` of the way from the gradient-tuned set
+   to the CMA-ES set, Adam at the constant rate ``--inside-rate`` on the tuner's own gradient
+   (clipped) and on the zeroth-order estimate below (sigma 0.1, with its smoothed objective).
 3. Estimators that see jumps, from Table 2, Adam until the plain run's budget of rollouts
    (``steps`` x ``train_samples`` of the config, 2,560) is spent:
    - zeroth order: sample i flies raw +- sigma eps_i (antithetic, eps_i ~ N(0, 1) per step),
@@ -102,30 +103,14 @@ def main() -> int:
         print(f"{k}: highest {v[1:-1].max():.3g} at t = {ts[1:-1][np.argmax(v[1:-1])]:.2f}; lowest {v.min():.4f} "
               f"at t = {ts[np.argmin(v)]:.2f}; falling to it from t = {ts[_falling_from(v)]:.2f}")  # fmt: skip
 
-    # 2. the tuner's pathwise gradient inside the CMA-ES basin
-    inside = config.model_copy(update={"schedule": "constant", "warmup": 0, "learning_rate": args.inside_rate})
-    opt = optimizer(inside)
-    raw = along(raws["gradient"], raws["CMA-ES"], args.inside)
-    state, rows = opt.init(raw), []
-    for step in range(1 if args.quick else 5):
-        t0 = time.perf_counter()
-        (value, _), grads = problem.value_and_grad(raw, problem.params)
-        with jax.numpy_dtype_promotion("standard"):
-            updates, state = opt.update(grads, state, raw)
-        raw = optax.apply_updates(raw, updates)
-        norm = float(optax.tree.norm(grads))
-        rows.append([step, f"{float(value):.4f}", f"{norm:.3g}", f"{time.perf_counter() - t0:.1f}"])
-    print(f"\n## 2. Pathwise gradient from t = {args.inside} on the gradient -> CMA-ES line (clip + Adam, "
-          f"rate {args.inside_rate})\n")  # fmt: skip
-    print(table(["step", "objective", "|gradient|", "s"], rows))
-
-    # 3. estimators that see jumps, from Table 2
+    # estimators: (raw, rng, sigma) -> (J_i at raw, gradient estimate, rollouts, diagnostic)
     def zeroth(raw, rng, sigma):
         eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
         plus, minus = ({k: raw[k] + jnp.asarray(s * sigma * e, raw[k].dtype) for k, e in eps.items()} for s in (1, -1))
         c0 = np.asarray(forward(copies_of(raw)), np.float64)
-        d = (np.asarray(forward(plus), np.float64) - np.asarray(forward(minus), np.float64)) / (2 * sigma)
-        return c0, {k: np.tensordot(d, e, axes=1) / n for k, e in eps.items()}, 3 * n, n
+        cp, cm = np.asarray(forward(plus), np.float64), np.asarray(forward(minus), np.float64)
+        grads = {k: np.tensordot((cp - cm) / (2 * sigma), e, axes=1) / n for k, e in eps.items()}
+        return c0, grads, 3 * n, float(np.mean(cp + cm) / 2)  # the smoothed objective
 
     def mixed(raw, rng, sigma):
         (_, c0), g = per_sample_grad(copies_of(raw))
@@ -141,35 +126,57 @@ def main() -> int:
                  for k, e in eps.items()}  # fmt: skip
         return c0, grads, 2 * n, int(trusted.sum())
 
+    def pathwise(raw, rng, sigma):
+        (value, _), grads = problem.value_and_grad(raw, problem.params)
+        return np.full(n, float(value)), grads, n, float(optax.tree.norm(grads))
+
+    def descend(estimator, sigma, opt, raw, steps):
+        """Adam steps from raw; per step (rollouts so far, objective at the iterate, diagnostic)."""
+        rng, state, spent, rows = np.random.default_rng(args.seed), opt.init(raw), 0, []
+        for _ in range(steps):
+            c0, grads, rollouts, info = estimator(raw, rng, sigma)
+            spent += rollouts
+            rows.append((spent, float(c0.mean()), info))
+            grads = {k: jnp.asarray(g, raw[k].dtype) for k, g in grads.items()}
+            with jax.numpy_dtype_promotion("standard"):
+                updates, state = opt.update(grads, state, raw)
+            raw = optax.apply_updates(raw, updates)
+        return rows
+
     def adam(rate, b1, schedule):
         def make(steps):
             return optax.adam(optax.cosine_decay_schedule(rate, steps) if schedule == "cosine" else rate, b1=b1)
 
         return make
 
+    # 2. inside the CMA-ES basin: the tuner's pathwise gradient, and a zeroth-order estimator
+    start = along(raws["gradient"], raws["CMA-ES"], args.inside)
+    rate = args.inside_rate
+    inside = optimizer(config.model_copy(update={"schedule": "constant", "warmup": 0, "learning_rate": rate}))
+    path = descend(pathwise, 0.0, inside, start, 1 if args.quick else 5)
+    zo = descend(zeroth, 0.1, adam(rate, 0.9, "constant")(0), start, 2 if args.quick else 12)
+    print(f"\n## 2. From t = {args.inside} on the gradient -> CMA-ES line, Adam at constant rate {rate}\n")
+    rows = [[k, f"{path[k][1]:.4f}" if k < len(path) else "", f"{path[k][2]:.3g}" if k < len(path) else "",
+             f"{zo[k][1]:.4f}", f"{zo[k][2]:.4f}"] for k in range(len(zo))]  # fmt: skip
+    print(table(["step", "pathwise (tuner, clipped): objective", "its |gradient|", "zeroth order, sigma 0.1: objective",
+                 "its smoothed objective"], rows))  # fmt: skip
+
+    # 3. estimators that see jumps, from Table 2
     runs = [(f"zeroth order, sigma {s}, rate {r}, b1 {b}, {sch}", zeroth, s, 3 * n, adam(r, b, sch))
             for s, r, b, sch in ZEROTH]  # fmt: skip
     runs.append((f"mixed, sigma {args.sigma}, tol {args.tol}, the tuner's optimiser", mixed, args.sigma, 2 * n,
                  lambda steps: optimizer(config.model_copy(update={"steps": steps}))))  # fmt: skip
     results, curves = [], {}
     for name, estimator, sigma, per_step, make_optimizer in runs:
-        steps = budget // per_step
-        rng, raw, opt = np.random.default_rng(args.seed), raws["Table 2"], make_optimizer(steps)
-        state, best, spent, curve, extra, t0 = opt.init(raw), np.inf, 0, [], [], time.perf_counter()
-        for _ in range(steps):
-            c0, grads, rollouts, info = estimator(raw, rng, sigma)
-            best, spent = min(best, float(c0.mean())), spent + rollouts
-            curve.append((spent, best))
-            extra.append(info)
-            grads = {k: jnp.asarray(g, raw[k].dtype) for k, g in grads.items()}
-            with jax.numpy_dtype_promotion("standard"):
-                updates, state = opt.update(grads, state, raw)
-            raw = optax.apply_updates(raw, updates)
-        curves[name] = np.array(curve)
+        steps, t0 = budget // per_step, time.perf_counter()
+        rows = descend(estimator, sigma, make_optimizer(steps), raws["Table 2"], steps)
+        curve = np.array([(r, min(v for _, v, _ in rows[: i + 1])) for i, (r, _, _) in enumerate(rows)])
+        curves[name] = curve
         at512 = min([b for r, b in curve if r <= 512], default=np.inf)
-        note = f"trusted {min(extra)}-{max(extra)} of {n}" if estimator is mixed else ""
-        results.append([name, f"{at512:.4g}", f"{best:.4g}", steps, spent, f"{time.perf_counter() - t0:.0f}", note])
-        print(f"{name}: best {best:.4g} in {spent} rollouts", flush=True)
+        note = f"trusted {min(x for *_, x in rows)}-{max(x for *_, x in rows)} of {n}" if estimator is mixed else ""
+        results.append([name, f"{at512:.4g}", f"{curve[-1, 1]:.4g}", steps, int(curve[-1, 0]),
+                        f"{time.perf_counter() - t0:.0f}", note])  # fmt: skip
+        print(f"{name}: best {curve[-1, 1]:.4g} in {int(curve[-1, 0])} rollouts", flush=True)
     print(f"\n## 3. From Table 2 ({lines['Table 2 -> CMA-ES'][0]:.4g}), a budget of {budget} rollouts each\n")
     print(table(["estimator", "best by 512 rollouts", "best", "steps", "rollouts", "s", ""], results))
 
