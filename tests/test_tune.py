@@ -5,6 +5,7 @@ writes usable gains and a report."""
 
 import dataclasses
 import json
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -15,13 +16,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxquad as jq
+from jaxquad._pytree import get_path
 from jaxquad.cli import main
-from jaxquad.gains_io import load_gains
+from jaxquad.gains_io import load_gains, save_gains
 from jaxquad.sweep.config import load_config
 from jaxquad.sweep.sampling import sample_one
 from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
-from jaxquad.tune.problem import make_problem, smoothing_offsets
+from jaxquad.tune.problem import base_gains, make_problem, make_space, smoothing_offsets
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
 from jaxquad.tune.train import gradient_tune
 
@@ -213,6 +215,10 @@ def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
     assert main(["tune", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
     assert "missing.toml" in capsys.readouterr().err
+    config_path.write_text('start = "out/cma_es_gains.toml"\n' + config_path.read_text())  # started elsewhere
+    assert main(["tune", str(config_path), "--out", str(tmp_path / "started"), "--quiet", "--no-baselines"]) == 0
+    report = json.loads((tmp_path / "started" / "report.json").read_text())
+    assert set(report["held_out"]["train_distribution/A"]) == {"table2", "start", "gradient"}
 
 
 def test_sample_clip_caps_each_samples_relative_sensitivity(tmp_path):
@@ -269,3 +275,34 @@ def test_backtracking_returns_to_the_best_iterate_with_a_shorter_step(problem, t
     assert [h["scale"] for h in history] == [1.0, 1.0, 0.5, 0.5, 0.5]
     for k in seen[0]:  # the iterate after the spike: the best (the second) plus half the step taken from it
         np.testing.assert_allclose(seen[3][k], seen[1][k] + 0.5 * (seen[2][k] - seen[1][k]), rtol=1e-12)
+
+
+def test_start_gains_file_is_where_tuning_begins(tmp_path):
+    slowed = jq.set_path(jq.table2_gains("float64"), "position.gamma", jnp.asarray(0.002))
+    save_gains(slowed, tmp_path / "start.toml")
+    default = make_problem(_config(tmp_path))
+    started = make_problem(_config(tmp_path, start=str(tmp_path / "start.toml")))
+    for got, want in zip(jax.tree.leaves(default.base), jax.tree.leaves(jq.table2_gains("float64")), strict=True):
+        np.testing.assert_array_equal(got, want)
+    for got, want in zip(jax.tree.leaves(started.base), jax.tree.leaves(slowed), strict=True):
+        np.testing.assert_array_equal(got, want)
+    gamma = dict(zip(started.space.paths, started.space.ranges, strict=True))["position.gamma"]
+    assert gamma.lo == pytest.approx((0.002 / 10,)) and gamma.hi == pytest.approx((0.02,))  # ranges follow the start
+    (value, _), _ = started.value_and_grad(started.space.raw(started.base), started.params)
+    m = batch_metrics(slowed, started.params, started.in_axes, started.horizon, False)
+    assert float(value) == pytest.approx(float(jnp.mean(sample_cost(m, started.weights))), rel=1e-9)
+    with pytest.raises(ValueError, match="start = 'nowhere.toml': no such gains file"):
+        load_tune_config(
+            {"train": "t.toml", "validation": "t.toml", "start": "nowhere.toml", "tune": {"attitude.c": {}}}
+        )
+
+
+@pytest.mark.parametrize("path", sorted((Path(__file__).parents[1] / "tuning").glob("*.toml")), ids=lambda p: p.name)
+def test_committed_tuning_configs_load_with_valid_starts_and_ranges(path):
+    config = load_tune_config(path)
+    base = base_gains(config, load_config(config.resolve(config.train)))
+    jq.check_gains(base)
+    space = make_space(config, base)
+    raw = space.raw(base)
+    for r in space.ranges:  # the start lies inside its ranges
+        np.testing.assert_allclose(get_path(space.gains(raw, base), r.path), get_path(base, r.path), rtol=1e-5)

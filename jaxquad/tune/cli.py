@@ -46,6 +46,7 @@ def _best_so_far(values: list[float]) -> list[float]:
 
 def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True) -> int:
     """Run the whole pipeline of a tune config into ``out``."""
+    import jaxquad as jq
     from jaxquad.sweep.config import load_config
     from jaxquad.tune import baselines as gradient_free
     from jaxquad.tune import report
@@ -72,6 +73,8 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
     rollouts = [h["rollouts"] for h in history] + [history[-1]["rollouts"] + problem.n_samples]
     curves = {"gradient (Adam)": (rollouts, _best_so_far([h["objective"] for h in history] + [final]))}
     gain_sets = {"table2": problem.base, "gradient": tuned}
+    if config.start is not None:  # started elsewhere: Table 2 and the start both in the report
+        gain_sets = {"table2": jq.table2_gains(config.dtype), "start": problem.base, "gradient": tuned}
     methods = {"gradient": {"rollouts": history[-1]["rollouts"], "wall_s": history[-1]["wall_s"], "objective": final}}
     if baselines:
         budget = int(config.baselines.budget_factor * history[-1]["rollouts"])

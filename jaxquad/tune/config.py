@@ -4,6 +4,7 @@ range is a ``ValueError`` naming the key, before any compute.
     name = "robust"
     train = "../sweeps/robust.toml"         # the training distribution (a sweep config)
     validation = "../sweeps/robust_wide.toml" # held out: another sweep config (its own seed)
+    start = "../gains/start.toml"   # optional gains file to start from (default: the train sweep's gains, else Table 2)
     dtype = "float32"
     train_samples = 64        # a fixed training set: sample indices 0..n-1 of `train`
     steps = 60                # Adam steps
@@ -88,6 +89,7 @@ class TuneConfig(_Strict):
     description: str = ""
     train: str
     validation: str
+    start: str | None = None
     dtype: Literal["float32", "float64"] = "float32"
     train_samples: Count = 64
     steps: Count = 60
@@ -119,6 +121,12 @@ class TuneConfig(_Strict):
             if path not in TUNABLE:
                 raise ValueError(f"{path!r} is not a controller parameter; one of {', '.join(TUNABLE)}")
         return tune
+
+    @pydantic.model_validator(mode="after")
+    def _start_exists(self) -> TuneConfig:
+        if self.start is not None and not self.resolve(self.start).is_file():
+            raise ValueError(f"start = {self.start!r}: no such gains file ({self.resolve(self.start)})")
+        return self
 
     def resolve(self, relative: str) -> Path:
         """A path of the config, relative to the config file's folder."""

@@ -14,7 +14,7 @@ import numpy as np
 import jaxquad as jq
 from jaxquad import layout
 from jaxquad._pytree import get_path
-from jaxquad.gains_io import gains_from_dict
+from jaxquad.gains_io import gains_from_dict, load_gains
 from jaxquad.params import Gains, Params
 from jaxquad.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig, load_config
@@ -49,9 +49,14 @@ class Problem:
         return any(a == 0 for a in jax.tree.leaves(self.in_axes))
 
 
-def base_gains(sweep: SweepConfig, dtype: str) -> Gains:
-    """The sweep config's gains (gains-file layout) or Table 2."""
-    return jq.table2_gains(dtype) if sweep.gains is None else gains_from_dict(sweep.gains, "train.gains", dtype)
+def base_gains(config: TuneConfig, sweep: SweepConfig) -> Gains:
+    """The gains tuning starts from: the config's ``start`` file, else the train sweep's gains
+    (gains-file layout), else Table 2."""
+    if config.start is not None:
+        return load_gains(config.resolve(config.start), config.dtype)
+    if sweep.gains is None:
+        return jq.table2_gains(config.dtype)
+    return gains_from_dict(sweep.gains, "train.gains", config.dtype)
 
 
 def make_space(config: TuneConfig, base: Gains) -> Space:
@@ -72,7 +77,7 @@ def make_problem(config: TuneConfig) -> Problem:
     sweep = load_config(config.resolve(config.train))
     sampler = make_sampler(sweep, config.dtype)
     params, in_axes = sampler.params(sampler.draw(np.arange(config.train_samples)))
-    base = base_gains(sweep, config.dtype)
+    base = base_gains(config, sweep)
     space = make_space(config, base)
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
     horizon = sweep.horizon
