@@ -26,6 +26,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -63,7 +64,7 @@ def main() -> int:
     import jaxquad.plots  # noqa: F401  (Agg backend)
     from jaxquad.gains_io import load_gains
     from jaxquad.tune.config import load_tune_config
-    from jaxquad.tune.problem import make_problem, sample_costs
+    from jaxquad.tune.problem import make_problem
     from jaxquad.tune.train import optimizer
 
     config = load_tune_config(args.config)
@@ -74,15 +75,13 @@ def main() -> int:
     for name, path in (("gradient", args.tuned), ("CMA-ES", args.cma)):
         raws[name] = space.raw(load_gains(path, config.dtype))
 
-    def costs(copies, remat=False):
-        return sample_costs(space, problem.base, problem.in_axes, problem.weights, problem.horizon, copies,
-                            problem.params, remat, 0.0)[0]  # fmt: skip
+    forward = jax.jit(lambda copies: problem.sample_costs(copies)[0])
 
-    forward = jax.jit(costs)
-    per_sample_grad = jax.jit(jax.value_and_grad(lambda c: (lambda j: (jnp.sum(j), j))(costs(c, True)), has_aux=True))
+    def total(copies):  # (sum_i J_i, J_i): its gradient is every sample's own g_i
+        costs = problem.sample_costs(copies, remat=True)[0]
+        return jnp.sum(costs), costs
 
-    def copies_of(raw):
-        return {k: jnp.broadcast_to(v, (n, *v.shape)) for k, v in raw.items()}
+    per_sample_grad = jax.jit(jax.value_and_grad(total, has_aux=True))
 
     def along(a, b, t):
         return {k: (1 - t) * a[k] + t * b[k] for k in a}
@@ -107,13 +106,13 @@ def main() -> int:
     def zeroth(raw, rng, sigma):
         eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
         plus, minus = ({k: raw[k] + jnp.asarray(s * sigma * e, raw[k].dtype) for k, e in eps.items()} for s in (1, -1))
-        c0 = np.asarray(forward(copies_of(raw)), np.float64)
+        c0 = np.asarray(forward(problem.copies(raw)), np.float64)
         cp, cm = np.asarray(forward(plus), np.float64), np.asarray(forward(minus), np.float64)
         grads = {k: np.tensordot((cp - cm) / (2 * sigma), e, axes=1) / n for k, e in eps.items()}
         return c0, grads, 3 * n, float(np.mean(cp + cm) / 2)  # the smoothed objective
 
     def mixed(raw, rng, sigma):
-        (_, c0), g = per_sample_grad(copies_of(raw))
+        (_, c0), g = per_sample_grad(problem.copies(raw))
         c0 = np.asarray(c0, np.float64)
         eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
         c1 = np.asarray(forward({k: raw[k] + jnp.asarray(sigma * e, raw[k].dtype) for k, e in eps.items()}), np.float64)
@@ -143,18 +142,15 @@ def main() -> int:
             raw = optax.apply_updates(raw, updates)
         return rows
 
-    def adam(rate, b1, schedule):
-        def make(steps):
-            return optax.adam(optax.cosine_decay_schedule(rate, steps) if schedule == "cosine" else rate, b1=b1)
-
-        return make
+    def adam(rate, b1, schedule, steps):
+        return optax.adam(optax.cosine_decay_schedule(rate, steps) if schedule == "cosine" else rate, b1=b1)
 
     # 2. inside the CMA-ES basin: the tuner's pathwise gradient, and a zeroth-order estimator
     start = along(raws["gradient"], raws["CMA-ES"], args.inside)
     rate = args.inside_rate
     inside = optimizer(config.model_copy(update={"schedule": "constant", "warmup": 0, "learning_rate": rate}))
     path = descend(pathwise, 0.0, inside, start, 1 if args.quick else 5)
-    zo = descend(zeroth, 0.1, adam(rate, 0.9, "constant")(0), start, 2 if args.quick else 12)
+    zo = descend(zeroth, 0.1, adam(rate, 0.9, "constant", 0), start, 2 if args.quick else 12)
     print(f"\n## 2. From t = {args.inside} on the gradient -> CMA-ES line, Adam at constant rate {rate}\n")
     rows = [[k, f"{path[k][1]:.4f}" if k < len(path) else "", f"{path[k][2]:.3g}" if k < len(path) else "",
              f"{zo[k][1]:.4f}", f"{zo[k][2]:.4f}"] for k in range(len(zo))]  # fmt: skip
@@ -162,7 +158,7 @@ def main() -> int:
                  "its smoothed objective"], rows))  # fmt: skip
 
     # 3. estimators that see jumps, from Table 2
-    runs = [(f"zeroth order, sigma {s}, rate {r}, b1 {b}, {sch}", zeroth, s, 3 * n, adam(r, b, sch))
+    runs = [(f"zeroth order, sigma {s}, rate {r}, b1 {b}, {sch}", zeroth, s, 3 * n, partial(adam, r, b, sch))
             for s, r, b, sch in ZEROTH]  # fmt: skip
     runs.append((f"mixed, sigma {args.sigma}, tol {args.tol}, the tuner's optimiser", mixed, args.sigma, 2 * n,
                  lambda steps: optimizer(config.model_copy(update={"steps": steps}))))  # fmt: skip

@@ -43,28 +43,21 @@ def main() -> int:
     from jaxquad.sweep.config import load_config
     from jaxquad.sweep.sampling import sample_one
     from jaxquad.tune.config import load_tune_config
-    from jaxquad.tune.problem import make_problem, sample_costs
+    from jaxquad.tune.problem import make_problem
 
     config = load_tune_config(args.config).model_copy(update={"dtype": "float64", "smoothing": 0.0})
     problem = make_problem(config)
     n = problem.n_samples
     raw = problem.space.raw(load_gains(args.gains, "float64"))
 
-    def costs(copies):
-        return sample_costs(problem.space, problem.base, problem.in_axes, problem.weights, problem.horizon, copies,
-                            problem.params, False, 0.0)  # fmt: skip
-
-    def copies_of(r):
-        return {k: jnp.broadcast_to(v, (n, *v.shape)) for k, v in r.items()}
-
-    grad_fn = jax.jit(jax.grad(lambda c: jnp.sum(costs(c)[0]), has_aux=False))
-    per_sample = grad_fn(copies_of(raw))
+    grad_fn = jax.jit(jax.grad(lambda c: jnp.sum(problem.sample_costs(c)[0])))
+    per_sample = grad_fn(problem.copies(raw))
     norms = np.sqrt(sum(np.sum(np.asarray(g).reshape(n, -1) ** 2, axis=1) for g in per_sample.values()))
     total = {k: np.asarray(g).sum(0) / n for k, g in per_sample.items()}
     length = np.sqrt(sum(np.sum(g**2) for g in total.values()))
     direction = {k: -g / length for k, g in total.items()}
-    forward = jax.jit(costs)
-    c0 = np.asarray(forward(copies_of(raw))[0])
+    forward = jax.jit(problem.sample_costs)
+    c0 = np.asarray(forward(problem.copies(raw))[0])
     print(f"\n{args.gains.name} on {n} training samples of {config.train} (float64): objective {c0.mean():.4f}")
     q = np.quantile(norms / c0, [0.5, 0.9, 1.0])
     print(f"per-sample |dJ_i/d raw| / J_i: median {q[0]:.3g}, p90 {q[1]:.3g}, max {q[2]:.3g}; "
@@ -73,7 +66,7 @@ def main() -> int:
     steps = np.linspace(0.0, args.length, 11 if args.quick else 41)
     rows, all_costs = [], []
     for s in steps:
-        c, m = forward(copies_of({k: raw[k] + s * direction[k] for k in raw}))
+        c, m = forward(problem.copies({k: raw[k] + s * direction[k] for k in raw}))
         c = np.asarray(c)
         all_costs.append(c)
         jumped = np.flatnonzero(c > 10 * c0)

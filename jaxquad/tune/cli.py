@@ -46,11 +46,10 @@ def _best_so_far(values: list[float]) -> list[float]:
 
 def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True) -> int:
     """Run the whole pipeline of a tune config into ``out``."""
-    import jaxquad as jq
     from jaxquad.sweep.config import load_config
     from jaxquad.tune import baselines as gradient_free
     from jaxquad.tune import report
-    from jaxquad.tune.problem import make_problem
+    from jaxquad.tune.problem import make_problem, reference_gains
     from jaxquad.tune.train import gradient_tune
 
     out.mkdir(parents=True, exist_ok=True)
@@ -72,9 +71,10 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
     save_gains(tuned, out / "tuned_gains.toml", header=f"gradient-tuned gains: {command}")
     rollouts = [h["rollouts"] for h in history] + [history[-1]["rollouts"] + problem.n_samples]
     curves = {"gradient (Adam)": (rollouts, _best_so_far([h["objective"] for h in history] + [final]))}
-    gain_sets = {"table2": problem.base, "gradient": tuned}
-    if config.start is not None:  # started elsewhere: Table 2 and the start both in the report
-        gain_sets = {"table2": jq.table2_gains(config.dtype), "start": problem.base, "gradient": tuned}
+    gain_sets = {"table2": reference_gains(train_sweep, config.dtype)}
+    if config.start is not None:  # started elsewhere: the reference and the start both in the report
+        gain_sets["start"] = problem.base
+    gain_sets["gradient"] = tuned
     methods = {"gradient": {"rollouts": history[-1]["rollouts"], "wall_s": history[-1]["wall_s"], "objective": final}}
     if baselines:
         budget = int(config.baselines.budget_factor * history[-1]["rollouts"])

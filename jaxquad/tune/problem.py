@@ -37,7 +37,7 @@ class Problem:
     horizon: Horizon
     weights: Weights
     cvar: float
-    value_and_grad: Any  # raw -> ((objective, metrics), d objective / d raw, per-sample capped)
+    value_and_grad: Any  # raw -> ((objective, metrics), d objective / d raw)
     values: Any  # raws stacked on a leading candidate axis -> objectives (forward only)
 
     @property
@@ -48,15 +48,27 @@ class Problem:
     def batched(self) -> bool:
         return any(a == 0 for a in jax.tree.leaves(self.in_axes))
 
+    def copies(self, raw: Raw) -> Raw:
+        """``raw`` repeated on a leading axis, one copy per training sample."""
+        return {k: jnp.broadcast_to(v, (self.n_samples, *jnp.shape(v))) for k, v in raw.items()}
+
+    def sample_costs(self, copies: Raw, remat: bool = False) -> tuple[jax.Array, Any]:
+        """(J_i, metrics) of every training sample i flown with its own raw gains ``copies``
+        (leading axis; ``remat`` for a reverse pass)."""
+        return sample_costs(self.space, self.base, self.in_axes, self.weights, self.horizon, copies, self.params,
+                            remat, 0.0)  # fmt: skip
+
+
+def reference_gains(sweep: SweepConfig, dtype: str) -> Gains:
+    """The gains tuning is judged against: the train sweep's gains (gains-file layout), else Table 2."""
+    return jq.table2_gains(dtype) if sweep.gains is None else gains_from_dict(sweep.gains, "train.gains", dtype)
+
 
 def base_gains(config: TuneConfig, sweep: SweepConfig) -> Gains:
-    """The gains tuning starts from: the config's ``start`` file, else the train sweep's gains
-    (gains-file layout), else Table 2."""
+    """The gains tuning starts from: the config's ``start`` file, else the reference gains."""
     if config.start is not None:
         return load_gains(config.resolve(config.start), config.dtype)
-    if sweep.gains is None:
-        return jq.table2_gains(config.dtype)
-    return gains_from_dict(sweep.gains, "train.gains", config.dtype)
+    return reference_gains(sweep, config.dtype)
 
 
 def make_space(config: TuneConfig, base: Gains) -> Space:
@@ -113,9 +125,14 @@ def sample_costs(space, base, in_axes, weights, horizon, copies: Raw, params: Pa
     return sample_cost(m, weights), m
 
 
+def _perturbed(raw: Raw, offsets: Raw) -> Raw:
+    """Sample i's raw gains raw + offset_i (leading axis)."""
+    return {k: jnp.broadcast_to(raw[k], offsets[k].shape) + offsets[k] for k in raw}
+
+
 def _value(raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, offsets, cvar) -> jax.Array:
     """The objective of the raw gains (forward only)."""
-    copies = {k: jnp.broadcast_to(raw[k], offsets[k].shape) + offsets[k] for k in raw}
+    copies = _perturbed(raw, offsets)
     return aggregate(sample_costs(space, base, in_axes, weights, horizon, copies, params, False, 0.0)[0], cvar)
 
 
@@ -134,8 +151,7 @@ def _value_and_grad(
         costs, m = sample_costs(space, base, in_axes, weights, horizon, copies, params, True, truncate)
         return jnp.sum(costs), (costs, m)
 
-    copies = {k: jnp.broadcast_to(raw[k], offsets[k].shape) + offsets[k] for k in raw}
-    per_sample, (costs, m) = jax.grad(total, has_aux=True)(copies)
+    per_sample, (costs, m) = jax.grad(total, has_aux=True)(_perturbed(raw, offsets))
     value, weight = jax.value_and_grad(aggregate)(costs, cvar)
     if sample_clip > 0:
         norm = jnp.sqrt(sum(jnp.sum(g.reshape(size, -1) ** 2, axis=1) for g in per_sample.values()))
