@@ -44,9 +44,7 @@ def main() -> int:
     import optax
 
     from jaxquad._pytree import get_path, set_path
-    from jaxquad.sweep.config import load_config
     from jaxquad.tune import report
-    from jaxquad.tune.cli import HELD_OUT_SEED_OFFSET
     from jaxquad.tune.config import load_tune_config
     from jaxquad.tune.objective import batch_metrics, sample_cost
     from jaxquad.tune.problem import make_problem
@@ -95,15 +93,12 @@ def main() -> int:
     n = 256 if args.quick else args.samples
     gain_sets = {"Table 2": problem.base, f"gamma x {args.factor:g}": slowed(args.factor)}
     rows = []
-    for label, path in (("training distribution", config.train), ("validation distribution", config.validation)):
-        sweep = load_config(config.resolve(path))
-        for scenario in ("A", "B"):
-            held = report.held_out(sweep, scenario, sweep.seed + HELD_OUT_SEED_OFFSET)
-            results = report.evaluate(gain_sets, held, n, config.dtype, progress=False)
-            for name, r in results.items():
-                rows.append([f"{label}, {scenario}", name, f"{100 * r['success_rate']:.1f} %",
-                             f"{r['pos_rmse_mean']:.4f}", f"{1e3 * r['pos_ultimate_p95']:.2f}",
-                             f"{r['sat_fraction_mean']:.3f}"])  # fmt: skip
+    for (label, scenario), held in report.held_out_sets(config).items():
+        results = report.evaluate(gain_sets, held, n, config.dtype, progress=False)
+        for name, r in results.items():
+            rows.append([f"{label.replace('_', ' ')}, {scenario}", name, f"{100 * r['success_rate']:.1f} %",
+                         f"{r['pos_rmse_mean']:.4f}", f"{1e3 * r['pos_ultimate_p95']:.2f}",
+                         f"{r['sat_fraction_mean']:.3f}"])  # fmt: skip
     print(f"\n## 3. Held out, {n} samples per scenario (the report's seeds)\n")
     print(table(["distribution", "gains", "success", "pos_rmse mean (m)", "pos_ult p95 (mm)", "sat_fraction"], rows))
     return 0

@@ -211,7 +211,17 @@ def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
     assert report["methods"]["random_search"]["rollouts"] <= 2 * report["methods"]["gradient"]["rollouts"]
     for key in ("train_distribution/A", "validation_distribution/B"):
         assert set(report["held_out"][key]) == {"table2", "gradient", "random_search", "cma_es"}
-    for name in ("learning_curve.png", "objective_vs_rollouts.png", "ecdf_train_distribution_A.png"):
+    for held in report["held_out"].values():
+        for r in held.values():  # every failing held-out sample is classified
+            assert (
+                r["failures"]["count"] == round((1 - r["success_rate"]) * 2) == sum(r["failures"]["by_mode"].values())
+            )
+    for name in (
+        "learning_curve.png",
+        "objective_vs_rollouts.png",
+        "ecdf_train_distribution_A.png",
+        "success_by_parameter_validation_distribution_B.png",
+    ):
         assert (out / name).stat().st_size > 0
     assert main(["tune", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
     assert "missing.toml" in capsys.readouterr().err
@@ -306,3 +316,47 @@ def test_committed_tuning_configs_load_with_valid_starts_and_ranges(path):
     raw = space.raw(base)
     for r in space.ranges:  # the start lies inside its ranges
         np.testing.assert_allclose(get_path(space.gains(raw, base), r.path), get_path(base, r.path), rtol=1e-5)
+
+
+def test_failures_are_classified_by_mode_and_related_to_the_sampled_values():
+    from jaxquad.tune.report import failure_line, failure_modes, failures
+
+    n = 9
+    m = {
+        "success": np.array([1, 1, 1, 0, 0, 0, 1, 1, 0], bool),
+        "diverged": np.array([0, 0, 0, 1, 0, 0, 0, 0, 0], bool),
+        "pos_ultimate": np.array([1e-4, 1e-4, 1e-4, np.nan, 0.3, 0.2, 1e-4, 1e-4, 0.1]),
+        "tilt_sat_fraction": np.array([0.5, 0, 0, 0.9, 0.8, 0.05, 0, 0, 0.2]),
+        "torque_sat_fraction": np.array([0, 0, 0, 0, 0.3, 0.05, 0, 0, 0.6]),
+        "thrust_sat_fraction": np.zeros(n),
+        "uz_sat_fraction": np.zeros(n),
+    }
+    mass = np.array([0.9, 1.1, 1.2, 0.81, 0.8, 0.82, 1.15, 1.0, 1.05])
+    assert failure_modes(m).tolist() == ["", "", "", "diverged", "tilt", "no limit", "", "", "torque"]
+    f = failures(m, {"mass_scale": mass, "onset[0]": np.full(n, np.nan)})
+    assert f["count"] == 4 and f["by_mode"] == {"diverged": 1, "tilt": 1, "no limit": 1, "torque": 1}
+    assert f["failure_rate_by_third"] == {"mass_scale": [1.0, 1 / 3, 0.0]}  # the columns that apply only
+    assert [w["index"] for w in f["worst"]] == [3, 4, 5, 8]  # diverged (NaN) first, then by pos_ultimate
+    assert f["worst"][1]["limit_shares"]["tilt"] == 0.8 and f["worst"][1]["sampled"] == {"mass_scale": 0.8}
+    assert failure_line(f) == (
+        "4 failures (diverged 1, no limit 1, tilt 1, torque 1); by thirds of mass_scale: 100.0 / 33.3 / 0.0 % fail"
+    )
+    assert failure_line(failures({**m, "success": np.ones(n, bool)}, {"mass_scale": mass})) == "no failures"
+
+
+def test_table2_failures_on_held_out_samples_are_tilt_cap_limit_cycles_of_the_drawn_plants():
+    from jaxquad.sweep.sampling import make_sampler
+    from jaxquad.tune.report import ACTIVE, evaluate, held_out
+
+    held = held_out(load_config(Path(__file__).parents[1] / "sweeps" / "robust.toml"), "B", 1000)
+    r = evaluate({"table2": jq.table2_gains("float32")}, held, 16, "float32", progress=False)["table2"]
+    f = r["failures"]
+    assert f["count"] == round(16 * (1 - r["success_rate"])) >= 2  # Table 2 fails about a third of them
+    assert f["by_mode"] == {"tilt": f["count"]}  # as on all 1,024 (benchmarks/RESULTS.md §9)
+    worst = f["worst"][0]
+    assert worst["pos_ultimate"] > 0.05 and worst["limit_shares"]["tilt"] >= max(
+        ACTIVE, *worst["limit_shares"].values()
+    )
+    sampler = make_sampler(held, "float32")  # the listed values are that sample's own draw
+    drawn = sampler.columns(sampler.draw(np.array([worst["index"]])))
+    assert worst["sampled"] == {k: float(v[0]) for k, v in drawn.items() if k != "scenario" and np.isfinite(v[0])}

@@ -13,7 +13,6 @@ import numpy as np
 
 from jaxquad.gains_io import save_gains
 
-HELD_OUT_SEED_OFFSET = 1000  # held-out samples: the sweep config's seed + this
 REPORT_KEYS = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_rmse_p95", "pos_ultimate_mean",
                "pos_ultimate_p95", "sat_fraction_mean", "diverged")  # fmt: skip
 
@@ -92,21 +91,22 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
             reached = [r for r, v in zip(*curves["gradient (Adam)"], strict=True) if v <= best_value]
             methods["gradient"][f"rollouts_to_reach_{name}"] = reached[0] if reached else None
     held = {}
-    distributions = {"train_distribution": train_sweep, "validation_distribution": validation_sweep}
-    for label, sweep in distributions.items():
-        seed = sweep.seed + HELD_OUT_SEED_OFFSET
-        for scenario in ("A", "B"):
-            results = report.evaluate(gain_sets, report.held_out(sweep, scenario, seed), config.report_samples,
-                                      config.dtype, progress)  # fmt: skip
-            held[f"{label}/{scenario}"] = results
-            fig = report.ecdf(results, f"{label}, scenario {scenario}: held-out pos_ultimate")
-            fig.savefig(out / f"ecdf_{label}_{scenario}.png", dpi=110, bbox_inches="tight")
+    for (label, scenario), sweep in report.held_out_sets(config).items():
+        results = report.evaluate(gain_sets, sweep, config.report_samples, config.dtype, progress)
+        held[f"{label}/{scenario}"] = results
+        fig = report.ecdf(results, f"{label}, scenario {scenario}: held-out pos_ultimate")
+        fig.savefig(out / f"ecdf_{label}_{scenario}.png", dpi=110, bbox_inches="tight")
+        fig = report.success_by_parameter(results, f"{label}, scenario {scenario}: held-out success")
+        if fig is not None:
+            fig.savefig(out / f"success_by_parameter_{label}_{scenario}.png", dpi=110, bbox_inches="tight")
     report.learning_curve(history).savefig(out / "learning_curve.png", dpi=110, bbox_inches="tight")
     report.objective_vs_rollouts(curves).savefig(out / "objective_vs_rollouts.png", dpi=110, bbox_inches="tight")
     summary = {
         "config": config.model_dump(mode="json"),
         "methods": methods,
-        "held_out": {k: {n: {key: r[key] for key in REPORT_KEYS} for n, r in v.items()} for k, v in held.items()},
+        "held_out": {
+            k: {n: {key: r[key] for key in (*REPORT_KEYS, "failures")} for n, r in v.items()} for k, v in held.items()
+        },
         "history": history,
         "curves": {k: {"rollouts": list(map(int, r)), "best_objective": b} for k, (r, b) in curves.items()},
         "wall_s": time.perf_counter() - start,
@@ -117,6 +117,8 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
 
 
 def _print(summary: dict) -> None:
+    from jaxquad.tune import report
+
     for key, results in summary["held_out"].items():
         print(f"\nheld-out {key}:")
         print(f"  {'gains':15s} {'success':>8s} {'95% CI':>17s} {'rmse mean':>10s} {'ult p95':>9s} {'sat':>6s}")
@@ -124,5 +126,7 @@ def _print(summary: dict) -> None:
             ci = f"[{r['success_ci95'][0]:.3f}, {r['success_ci95'][1]:.3f}]"
             print(f"  {name:15s} {r['success_rate']:8.3f} {ci:>17s} {r['pos_rmse_mean']:10.4f} "
                   f"{r['pos_ultimate_p95']:9.4f} {r['sat_fraction_mean']:6.3f}")  # fmt: skip
+        for name, r in results.items():
+            print(f"  {name}: {report.failure_line(r['failures'])}")
     for name, m in summary["methods"].items():
         print(f"{name}: rollouts {m['rollouts']}, wall {m['wall_s']:.0f} s, objective {m['objective']:.5g}")
