@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from jaxquad import disturbance
@@ -64,6 +64,12 @@ SIZE = sum(int(np.prod(s)) for s in SHAPES.values())
     values=st.lists(st.floats(-4.0, 4.0), min_size=SIZE, max_size=SIZE),
     seed=st.integers(0, 2**31 - 1),
 )
+# found by Hypothesis: a bound at the smallest normal float made the multiplier's bracket
+# overflow (NaN, or a projection that was not the nearest point)
+@example(D=[0.0] * 6, part_max=[[0.0] * 5 + [1.0]] * 2 + [[0.0] * 6, [0.0] * 5 + [2.2250738585072014e-308]],
+         values=[0.0] * (SIZE - 1) + [4.0], seed=0)  # fmt: skip
+@example(D=[0.0] * 6, part_max=[[0.0] * 6] * 3 + [[0.0] * 5 + [2.2250738585072014e-308]],
+         values=[0.0] * (SIZE - 2) + [3.0, 0.0], seed=0)  # fmt: skip
 def test_projection_is_feasible_idempotent_and_nearest(D, part_max, values, seed):
     b = _bounds(D, part_max)
     z = _coordinates(values)

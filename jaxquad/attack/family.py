@@ -139,6 +139,7 @@ def project(z: Coordinates, b: Bounds) -> Coordinates:
         jnp.maximum(ratio(z.offset, b.offset_max), ratio(z.step_amp, b.step_amp_max)),
         jnp.maximum(ratio(z.sin_amp, b.sin_amp_max), pwc_ratio),
     )
+    top = jnp.minimum(top, jnp.finfo(top.dtype).max / 16)  # a bound near the smallest float: mu * bound stays finite
 
     def halve(_, interval):
         low, high = interval
