@@ -101,7 +101,8 @@ def main() -> int:
     drawn = train.columns(train.draw(np.arange(config.train_samples)))
 
     def row(label: str, i: int, cost: str, m) -> list[str]:
-        plant = f"{drawn['scenario'][i]}, mass x{drawn['mass_scale'][i]:.3f}, Jxy x{drawn['Jxy_scale'][i]:.3f}"
+        scales = [f"{k.removesuffix('_scale')} x{drawn[k][i]:.3f}" for k in ("mass_scale", "Jxy_scale") if k in drawn]
+        plant = ", ".join([str(drawn["scenario"][i]), *scales])
         shares = [f"{float(getattr(m, f'{k}_sat_fraction')[i]):.2f}" for k in ("tilt", "torque", "thrust")]
         return [label, str(i), plant, cost, f"{1e3 * float(m.pos_ultimate[i]):.3g}", *shares]
 
