@@ -58,6 +58,7 @@ def main() -> int:
     from jaxquad.sweep.sampling import make_sampler
     from jaxquad.tune import report
     from jaxquad.tune.config import load_tune_config
+    from jaxquad.tune.objective import sample_cost
     from jaxquad.tune.problem import make_problem
 
     config = load_tune_config(args.edge_config)
@@ -78,13 +79,22 @@ def main() -> int:
     )
     problem = make_problem(config)
     raw0 = problem.space.raw(problem.base)
-    (value, _), grad = problem.value_and_grad(raw0, problem.params)
-    costs0 = np.asarray(problem.sample_costs(problem.copies(raw0))[0])
+    (value, m0), grad = problem.value_and_grad(raw0, problem.params)
+    costs0 = np.asarray(sample_cost(m0, problem.weights))
+
+    def sign_on(keys: tuple[str, ...]) -> dict:
+        """-sign(gradient) on the gains ``keys``, zero elsewhere (Adam's first step there)."""
+        return {k: -jnp.sign(grad[k]) if k in keys else jnp.zeros_like(grad[k]) for k in raw0}
+
+    def along(direction: dict, t: float):
+        """(J_i, metrics) of every training sample at raw0 + t direction."""
+        return problem.sample_costs(problem.copies({k: raw0[k] + t * direction[k] for k in raw0}))
+
     norms = {g: float(np.sqrt(sum(np.sum(np.asarray(grad[k]) ** 2) for k in ks))) for g, ks in GROUPS.items()}
     ts = np.linspace(0.0, 0.3, 16 if args.quick else 31)
     rows = []
     for group, keys in GROUPS.items():
-        direction = {k: -jnp.sign(grad[k]) if k in keys else jnp.zeros_like(grad[k]) for k in raw0}
+        direction = sign_on(keys)
         line = {k: jnp.stack([raw0[k] + t * direction[k] for t in ts]) for k in raw0}
         values = np.asarray(problem.values(line, problem.params), np.float64)
         jumps = ts[values > 1.5 * float(value)]
@@ -95,8 +105,7 @@ def main() -> int:
     print(table(["group moved by -sign(gradient)", "|gradient| of the group", "lowest", "at 0.3", "first jump at"],
                 rows))  # fmt: skip
 
-    keys = GROUPS["position lam, alpha, c"]
-    direction = {k: -jnp.sign(grad[k]) if k in keys else jnp.zeros_like(grad[k]) for k in raw0}
+    direction = sign_on(GROUPS["position lam, alpha, c"])
     train = make_sampler(load_config(config.resolve(config.train)), config.dtype)
     drawn = train.columns(train.draw(np.arange(config.train_samples)))
 
@@ -108,10 +117,10 @@ def main() -> int:
 
     rows, dt = [], ts[1] - ts[0]
     for t in ts:
-        costs, m = problem.sample_costs(problem.copies({k: raw0[k] + t * direction[k] for k in raw0}))
+        costs, m = along(direction, t)
         jumped = [int(i) for i in np.flatnonzero(np.asarray(costs) > JUMP * costs0)[:3]]
         if jumped:
-            c, before = problem.sample_costs(problem.copies({k: raw0[k] + (t - dt) * direction[k] for k in raw0}))
+            c, before = along(direction, t - dt)
             rows += [row(f"{t - dt:.2f}", i, f"{float(c[i]):.3g} (at 0: {costs0[i]:.3g})", before) for i in jumped]
             rows += [row(f"{t:.2f}", i, f"{float(costs[i]):.3g}", m) for i in jumped]
             break
@@ -122,7 +131,7 @@ def main() -> int:
 
     w = problem.weights
     rows = []
-    for t in np.linspace(0.0, 0.45, 10 if args.quick else 19):
+    for t in np.linspace(0.0, 0.45, 10 if args.quick else 19):  # raw0 - t grad / |grad|, rounded as in RESULTS §9
         costs, m = problem.sample_costs(problem.copies({k: raw0[k] - t * grad[k] / norm for k in raw0}))
         mean = {k: float(np.mean(np.asarray(getattr(m, k), np.float64) ** 2)) for k in
                 ("pos_rmse", "pos_rmse_late", "du_pos_rms", "du_att_rms")}  # fmt: skip

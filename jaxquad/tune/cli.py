@@ -14,7 +14,7 @@ import numpy as np
 from jaxquad.gains_io import save_gains
 
 REPORT_KEYS = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_rmse_p95", "pos_ultimate_mean",
-               "pos_ultimate_p95", "sat_fraction_mean", "diverged")  # fmt: skip
+               "pos_ultimate_p95", "sat_fraction_mean", "diverged", "failures")  # fmt: skip
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -104,9 +104,7 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
     summary = {
         "config": config.model_dump(mode="json"),
         "methods": methods,
-        "held_out": {
-            k: {n: {key: r[key] for key in (*REPORT_KEYS, "failures")} for n, r in v.items()} for k, v in held.items()
-        },
+        "held_out": {k: {n: {key: r[key] for key in REPORT_KEYS} for n, r in v.items()} for k, v in held.items()},
         "history": history,
         "curves": {k: {"rollouts": list(map(int, r)), "best_objective": b} for k, (r, b) in curves.items()},
         "wall_s": time.perf_counter() - start,

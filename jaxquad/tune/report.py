@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
+from jaxquad.metrics import LIMIT_NAMES  # noqa: E402
 from jaxquad.params import Gains  # noqa: E402
 from jaxquad.rollout import Horizon  # noqa: E402
 from jaxquad.sweep import report as sweep_report  # noqa: E402
@@ -30,7 +31,6 @@ from jaxquad.tune.objective import batch_metrics  # noqa: E402
 
 CHUNK = 256
 HELD_OUT_SEED_OFFSET = 1000  # held-out samples: the sweep config's seed + this
-LIMITS = ("tilt", "torque", "thrust", "uz")  # jaxquad.metrics.LIMIT_NAMES; a tie goes to the first
 ACTIVE = 0.1  # a limit holds a failing run when it acts over at least this share of the run
 SHOWN = 10  # failing samples listed per gain set, worst pos_ultimate first
 
@@ -68,7 +68,8 @@ def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: st
     sampler = make_sampler(config, dtype)
     axes = sampler.in_axes
     leaves, treedef = jax.tree.flatten(axes, is_leaf=lambda x: x is None)
-    keys = ("success", "diverged", "pos_rmse", "pos_ultimate", "sat_fraction", *(f"{k}_sat_fraction" for k in LIMITS))
+    keys = ("success", "diverged", "pos_rmse", "pos_ultimate", "sat_fraction",
+            *(f"{k}_sat_fraction" for k in LIMIT_NAMES))  # fmt: skip
     columns: dict[str, dict[str, list]] = {name: {} for name in gain_sets}
     drawn: dict[str, list] = {}
     for start in tqdm(range(0, n, CHUNK), desc=f"held-out {config.name}", disable=not progress):
@@ -101,10 +102,10 @@ def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: st
 
 def failure_modes(m: dict[str, np.ndarray]) -> np.ndarray:
     """Per sample: "" where it succeeded, else why it failed: "diverged", or the input limit
-    that acts longest over the run ("tilt", "torque", "thrust", "uz") where that share is at
-    least ACTIVE (a limit cycle held at that limit), else "no limit"."""
-    shares = np.stack([np.asarray(m[f"{k}_sat_fraction"], np.float64) for k in LIMITS])
-    longest = np.asarray(LIMITS)[np.argmax(shares, axis=0)]
+    that acts longest over the run (one of LIMIT_NAMES; a tie goes to the first) where that
+    share is at least ACTIVE (a limit cycle held at that limit), else "no limit"."""
+    shares = np.stack([np.asarray(m[f"{k}_sat_fraction"], np.float64) for k in LIMIT_NAMES])
+    longest = np.asarray(LIMIT_NAMES)[np.argmax(shares, axis=0)]
     mode = np.where(shares.max(axis=0) >= ACTIVE, longest, "no limit")
     mode = np.where(np.asarray(m["diverged"], bool), "diverged", mode)
     return np.where(np.asarray(m["success"], bool), "", mode)
@@ -128,7 +129,7 @@ def failures(m: dict[str, np.ndarray], sampled: dict[str, np.ndarray]) -> dict:
     worst = np.argsort(-score)[: min(SHOWN, int(failed.sum()))]
     shown = [
         {"index": int(i), "pos_ultimate": float(m["pos_ultimate"][i]), "mode": str(mode[i]),
-         "limit_shares": {k: float(m[f"{k}_sat_fraction"][i]) for k in LIMITS},
+         "limit_shares": {k: float(m[f"{k}_sat_fraction"][i]) for k in LIMIT_NAMES},
          "sampled": {c: float(x[i]) for c, x in sampled.items() if np.isfinite(x[i])}}
         for i in worst
     ]  # fmt: skip
