@@ -24,7 +24,7 @@ jax.config.update("jax_enable_x64", True)
 
 import jaxquad as jq  # noqa: E402
 from jaxquad.attack import config, search  # noqa: E402
-from jaxquad.gains_io import load_gains  # noqa: E402
+from jaxquad.io.gains_io import load_gains  # noqa: E402
 
 
 def main() -> None:

@@ -120,7 +120,7 @@ def diffrax_solver(horizon, in_axes):
     import jax.numpy as jnp
 
     import jaxquad as jq
-    from jaxquad import closed_loop
+    from jaxquad.model import closed_loop
 
     @jax.jit
     def solve(params):

@@ -4,7 +4,7 @@
 
 The objective is the mean over a Monte Carlo batch (``_common.monte_carlo_batch``, scenario A)
 of pos_rmse^2 + pos_ultimate_smooth, at dt = 1 ms, as a function of the gains (shared by the
-batch), run batch-minor (``jaxquad.layout``) without vmap. The forward pass is the plain metrics
+batch), run batch-minor (``jaxquad.sim.layout``) without vmap. The forward pass is the plain metrics
 rollout; the gradient is ``jax.value_and_grad`` through ``metrics_rollout(..., remat=True)``
 (two-level checkpointing, O(sqrt N) stored steps). Each measurement runs in its own Python
 process, so the peak resident memory (``ru_maxrss``) of one does not include the other; the
@@ -31,9 +31,9 @@ def measure(kind: str, samples: int, T: float, dtype: str, repeats: int) -> dict
 
     jax.config.update("jax_enable_x64", True)
     import jaxquad as jq
-    from jaxquad import layout
     from jaxquad._pytree import replace
-    from jaxquad.compiled import _spread
+    from jaxquad.sim import layout
+    from jaxquad.sim.compiled import _spread
 
     horizon = jq.Horizon(T, 1e-3)
     params, axes = _common.monte_carlo_batch(samples, dtype)

@@ -2,7 +2,7 @@
 
     python benchmarks/roofline.py [--quick] [--batch B] [--devices N]
 
-1. XLA's cost analysis of one compiled step of the fast path (``jaxquad.rollout._step`` on the
+1. XLA's cost analysis of one compiled step of the fast path (``jaxquad.sim.rollout._step`` on the
    batch-minor layout, the body of the scan): flops, transcendentals and bytes accessed per
    sample-step. The whole rollout is not analysed: XLA counts a while loop's body once. XLA
    counts each fused op at its full shape, ops on the whole (40, B) state that a fusion only
@@ -50,7 +50,8 @@ def step_cost(size: int, dtype: str) -> dict[str, dict[str, float]]:
     import jax.numpy as jnp
 
     import jaxquad as jq
-    from jaxquad import closed_loop, layout, metrics, rollout
+    from jaxquad.model import closed_loop
+    from jaxquad.sim import layout, metrics, rollout
 
     horizon = jq.Horizon(2.0, 1e-3)
     params, axes = _common.monte_carlo_batch(size, dtype)

@@ -1,6 +1,6 @@
 """The straightforward closed loop, the reference of the fast path.
 
-One run is one ``lax.scan`` of RK4 steps (``jaxquad.integrator.rk4_step``) on the ``State``
+One run is one ``lax.scan`` of RK4 steps (``jaxquad.sim.integrator.rk4_step``) on the ``State``
 pytree, with ``jq.derivative`` (reference and disturbance evaluated inside every stage),
 metrics accumulated per step and a sample frozen once a state is non-finite or above
 ``thresholds.blowup``; a batch is ``jax.vmap`` of it. This is SPEC Section 7 as written, with
@@ -17,11 +17,12 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxquad import closed_loop, metrics
-from jaxquad.integrator import rk4_step
-from jaxquad.metrics import Metrics
-from jaxquad.params import Params
-from jaxquad.rollout import Horizon
+from jaxquad.model import closed_loop
+from jaxquad.model.params import Params
+from jaxquad.sim import metrics
+from jaxquad.sim.integrator import rk4_step
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Horizon
 
 
 def rollout(params: Params, horizon: Horizon) -> Metrics:

@@ -62,7 +62,7 @@ def main() -> int:
     import optax
 
     import jaxquad.plots  # noqa: F401  (Agg backend)
-    from jaxquad.gains_io import load_gains
+    from jaxquad.io.gains_io import load_gains
     from jaxquad.tune.config import load_tune_config
     from jaxquad.tune.problem import make_problem
     from jaxquad.tune.train import optimizer

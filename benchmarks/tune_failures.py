@@ -53,7 +53,7 @@ def main() -> int:
     import numpy as np
 
     import jaxquad as jq
-    from jaxquad.gains_io import load_gains
+    from jaxquad.io.gains_io import load_gains
     from jaxquad.sweep.config import load_config
     from jaxquad.sweep.sampling import make_sampler
     from jaxquad.tune import report

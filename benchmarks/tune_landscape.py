@@ -39,7 +39,7 @@ def main() -> int:
     import jaxquad as jq
     import jaxquad.plots  # noqa: F401  (Agg backend)
     from jaxquad._pytree import replace
-    from jaxquad.gains_io import load_gains
+    from jaxquad.io.gains_io import load_gains
     from jaxquad.sweep.config import load_config
     from jaxquad.sweep.sampling import sample_one
     from jaxquad.tune.config import load_tune_config

@@ -1,5 +1,5 @@
 """Component-axis helpers for arrays whose trailing batch axes may differ (shared (1,) against
-batched (B,)); components lead (see :mod:`jaxquad.layout`).
+batched (B,)); components lead (see :mod:`jaxquad.sim.layout`).
 
 The reductions over the few leading components are unrolled (x[0] + x[1] + ...): XLA fuses them
 into the surrounding elementwise arithmetic, where a reduction would be a kernel of its own.

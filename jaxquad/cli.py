@@ -44,7 +44,7 @@ def add_run_options(parser: argparse.ArgumentParser, dtype: str = "float64") -> 
     """Options shared by every command that builds parameters."""
     parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper (as printed)")
     parser.add_argument("--gains", type=Path, help="gains file (SPEC Section 9 TOML); default Table 2")
-    parser.add_argument("--disturbance", type=Path, help="disturbance file (TOML, see jaxquad.disturbance_io)")
+    parser.add_argument("--disturbance", type=Path, help="disturbance file (TOML, see jaxquad.io.disturbance_io)")
     parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
     parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")
     parser.add_argument("--dtype", default=dtype, choices=("float32", "float64"), help=f"default {dtype}")
@@ -79,8 +79,8 @@ def build_params(args: argparse.Namespace, scenario: str):
     import jax.numpy as jnp
 
     import jaxquad as jq
-    from jaxquad.disturbance_io import load_disturbance
-    from jaxquad.gains_io import load_gains
+    from jaxquad.io.disturbance_io import load_disturbance
+    from jaxquad.io.gains_io import load_gains
 
     gains = load_gains(args.gains, dtype=args.dtype) if args.gains else None
     params = jq.make(args.preset, scenario, args.dtype, gains=gains)
@@ -104,8 +104,9 @@ def run_one(params, horizon, save_every: int, out: Path, title: str, names: dict
     """Compile, run, and write metrics, trajectory and figures of one run; returns the metrics."""
     import jax
 
-    from jaxquad import plots, run_io
-    from jaxquad.compiled import _trajectory
+    from jaxquad import plots
+    from jaxquad.io import run_io
+    from jaxquad.sim.compiled import _trajectory
 
     start = time.perf_counter()
     compiled = _trajectory.lower(params, horizon=horizon, save_every=save_every).compile()
@@ -141,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     enable_dtype(args.dtype)
     import jaxquad as jq
-    from jaxquad.validation import check_horizon
+    from jaxquad.model.validation import check_horizon
 
     check_horizon(args.T, args.dt, args.save_every)
     params = build_params(args, args.scenario)
@@ -158,7 +159,7 @@ def _simulate(args: argparse.Namespace) -> int:
 def _reproduce(args: argparse.Namespace) -> int:
     enable_dtype(args.dtype)
     import jaxquad as jq
-    from jaxquad.validation import check_horizon
+    from jaxquad.model.validation import check_horizon
 
     check_horizon(args.T, args.dt, 10)
     horizon = jq.Horizon(args.T, args.dt)

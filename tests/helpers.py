@@ -6,7 +6,7 @@ import jax.numpy as jnp
 
 import jaxquad as jq
 from jaxquad._pytree import replace
-from jaxquad.adaptive_law import EstimateBounds
+from jaxquad.model.adaptive_law import EstimateBounds
 
 
 def smooth_params(dtype: str = "float64") -> jq.Params:

@@ -11,11 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad import disturbance
 from jaxquad.attack import cli as attack_cli
-from jaxquad.disturbance_io import load_disturbance
-from jaxquad.gains_io import save_gains
-from jaxquad.presets import table2_gains
+from jaxquad.io.disturbance_io import load_disturbance
+from jaxquad.io.gains_io import save_gains
+from jaxquad.model import disturbance
+from jaxquad.model.presets import table2_gains
 
 # start on the reference of scenario A, so the late window (the last 1 s of 2 s) sees the disturbance
 T = 2.0

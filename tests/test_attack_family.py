@@ -11,8 +11,8 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from jaxquad import disturbance
 from jaxquad.attack import config, family
+from jaxquad.model import disturbance
 
 ROOT = Path(__file__).resolve().parents[1]
 T, DT = 4.0, 1e-3

@@ -8,8 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxquad as jq
-from jaxquad import closed_loop, compiled, rollout
-from jaxquad.integrator import rk4_step
+from jaxquad.model import closed_loop
+from jaxquad.sim import compiled, rollout
+from jaxquad.sim.integrator import rk4_step
 
 SHORT = jq.Horizon(0.5, 1e-3)
 

@@ -21,8 +21,8 @@ def _jaxquad(*args, cwd):
 
 def test_simulate_writes_metrics_trajectory_and_figures(tmp_path):
     gains = tmp_path / "gains.toml"
-    from jaxquad.gains_io import save_gains
-    from jaxquad.presets import table2_gains
+    from jaxquad.io.gains_io import save_gains
+    from jaxquad.model.presets import table2_gains
 
     save_gains(table2_gains("float32"), gains)
     run = _jaxquad("simulate", "--scenario", "B", "--T", "2", "--dtype", "float32", "--gains", str(gains),
@@ -54,7 +54,7 @@ def test_simulate_replays_a_disturbance_file(tmp_path):
     import jax.numpy as jnp
 
     import jaxquad as jq
-    from jaxquad.disturbance_io import load_disturbance, save_disturbance
+    from jaxquad.io.disturbance_io import load_disturbance, save_disturbance
 
     dist = jq.disturbance.make(step_amp=[0.5, 0, 2.0, 0, 1.0, 0], step_onset=0.5, sin_amp=0.2, sin_omega=3.0)
     save_disturbance(dist, tmp_path / "d.toml", header="test")

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import jaxquad as jq
-from jaxquad import disturbance, plant, reference
+from jaxquad.model import disturbance, plant, reference
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -8,7 +8,7 @@ import pytest
 from helpers import hover_params, smooth_params
 
 import jaxquad as jq
-from jaxquad import rollout
+from jaxquad.sim import rollout
 
 PATHS = [
     "gains.position.alpha[0]",

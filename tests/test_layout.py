@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxquad as jq
-from jaxquad import layout, rollout
+from jaxquad.sim import layout, rollout
 
 
 def test_batch_minor_layout_equals_vmap():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad import metrics
+from jaxquad.sim import metrics
 
 CASES = [(preset, scenario) for preset in jq.PRESETS for scenario in jq.SCENARIOS]
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad import toml_io
 from jaxquad.attack import family
 from jaxquad.attack.config import bounds, config_from_dict
-from jaxquad.disturbance_io import load_disturbance, save_disturbance
+from jaxquad.io import toml_io
+from jaxquad.io.disturbance_io import load_disturbance, save_disturbance
 from jaxquad.sweep import load_config, make_sampler, sample_one
 
 T = 1.0

@@ -14,9 +14,9 @@ import pytest
 from scipy import stats
 
 import jaxquad as jq
-from jaxquad import compiled
 from jaxquad.cli import main
-from jaxquad.metrics import Metrics
+from jaxquad.sim import compiled
+from jaxquad.sim.metrics import Metrics
 from jaxquad.sweep import load_config, report, runner, sample_one, storage, summary
 from jaxquad.sweep.runner import run_sweep
 from jaxquad.sweep.variants import VARIANTS, with_variant

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 import jaxquad as jq
 from jaxquad._pytree import get_path
 from jaxquad.cli import main
-from jaxquad.gains_io import load_gains, save_gains
+from jaxquad.io.gains_io import load_gains, save_gains
 from jaxquad.sweep.config import load_config
 from jaxquad.sweep.sampling import sample_one
 from jaxquad.tune.config import load_tune_config

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad import compiled, validation
-from jaxquad.gains_io import gains_from_dict, gains_to_dict, load_gains, save_gains
+from jaxquad.io.gains_io import gains_from_dict, gains_to_dict, load_gains, save_gains
+from jaxquad.model import validation
+from jaxquad.sim import compiled
 
 BASE = jq.make("default", "A")
 

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     import jaxquad as jq
     from jaxquad.attack import config as attack_config
     from jaxquad.attack import report, search
-    from jaxquad.validation import check_horizon
+    from jaxquad.model.validation import check_horizon
 
     check_horizon(args.T, args.dt, args.save_every)
     cfg = attack_config.load_config(args.config)

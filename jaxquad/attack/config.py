@@ -21,9 +21,9 @@ import jax.numpy as jnp
 import numpy as np
 import pydantic
 
-from jaxquad import toml_io
 from jaxquad.attack.family import Bounds
-from jaxquad.gains_io import pydantic_message
+from jaxquad.io import toml_io
+from jaxquad.io.gains_io import pydantic_message
 
 NonNegative = Annotated[float, pydantic.Field(ge=0.0, allow_inf_nan=False)]
 Six = Annotated[list[NonNegative], pydantic.Field(min_length=6, max_length=6)]

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._pytree import pytree_dataclass, replace, static_field
-from jaxquad.disturbance import Disturbance
+from jaxquad.model.disturbance import Disturbance
 
 BISECTION_STEPS = 100  # halvings of the multiplier interval in :func:`project`
 
@@ -62,7 +62,7 @@ _SIGNED = ("offset", "step_amp", "pwc_values")
 
 
 def to_disturbance(x: Coordinates, b: Bounds) -> Disturbance:
-    """The :class:`~jaxquad.disturbance.Disturbance` of a member (smooth in x)."""
+    """The :class:`~jaxquad.model.disturbance.Disturbance` of a member (smooth in x)."""
     return Disturbance(
         offset=x.offset * b.offset_max,
         step_amp=x.step_amp * b.step_amp_max[:, None],

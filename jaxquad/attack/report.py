@@ -12,11 +12,12 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import jaxquad as jq
-from jaxquad import plots, run_io
+from jaxquad import plots
 from jaxquad.attack.family import Bounds, to_disturbance
 from jaxquad.attack.search import Result
-from jaxquad.disturbance_io import load_disturbance, save_disturbance
-from jaxquad.params import Params
+from jaxquad.io import run_io
+from jaxquad.io.disturbance_io import load_disturbance, save_disturbance
+from jaxquad.model.params import Params
 
 
 def save_member(result: Result, bounds: Bounds, path: Path, header: str) -> None:

@@ -1,7 +1,7 @@
 """Worst-case disturbance search: projected gradient ascent (optax Adam, restarts in one batch)
 and random search at the same number of rollouts.
 
-Objective: a smooth surrogate of pos_ultimate from :class:`jaxquad.metrics.Metrics`
+Objective: a smooth surrogate of pos_ultimate from :class:`jaxquad.sim.metrics.Metrics`
 (``pos_ultimate_smooth``, the late-window 8-norm of |e_p|, or ``pos_rmse_late``), differentiated
 through the whole rematerialised rollout (O(sqrt N) memory). Every evaluated member also gives
 its exact pos_ultimate, and each method keeps the member with the largest one.
@@ -24,12 +24,12 @@ import numpy as np
 import optax
 from tqdm.auto import trange
 
-from jaxquad import layout
 from jaxquad._pytree import replace
 from jaxquad.attack.family import Bounds, Coordinates, project, sample, to_disturbance
-from jaxquad.metrics import Metrics
-from jaxquad.params import Params
-from jaxquad.rollout import Horizon
+from jaxquad.model.params import Params
+from jaxquad.sim import layout
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Horizon
 
 
 @dataclasses.dataclass(frozen=True)

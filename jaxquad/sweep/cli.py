@@ -16,8 +16,8 @@ import argparse
 import json
 from pathlib import Path
 
-from jaxquad import toml_io
 from jaxquad.cli import enable_dtype
+from jaxquad.io import toml_io
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

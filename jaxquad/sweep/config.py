@@ -14,7 +14,7 @@ give invalid parameters is a ``ValueError`` naming the key, before any compute.
     chunk_size = 256           # samples per compiled batch (times the variants)
     variants = ["full", "no_do", "no_aux", "no_adapt", "pd"]
     gains = "gains/tuned.toml" # optional: a gains file (relative to this file) or a [gains] table
-    disturbance = "worst.toml" # optional: a disturbance file (relative to this file; jaxquad.disturbance_io)
+    disturbance = "worst.toml" # optional: a disturbance file (relative to this file; jaxquad.io.disturbance_io)
                                # or a [disturbance] table, replacing every scenario's disturbance
 
     [[sample]]                 # one entry per sampled quantity
@@ -46,10 +46,10 @@ from typing import Annotated, Any, Literal
 
 import pydantic
 
-from jaxquad import toml_io
-from jaxquad.disturbance_io import disturbance_from_dict
-from jaxquad.gains_io import gains_from_dict, gains_to_dict, load_gains
-from jaxquad.rollout import Horizon
+from jaxquad.io import toml_io
+from jaxquad.io.disturbance_io import disturbance_from_dict
+from jaxquad.io.gains_io import gains_from_dict, gains_to_dict, load_gains
+from jaxquad.sim.rollout import Horizon
 
 Finite = Annotated[float, pydantic.Field(allow_inf_nan=False)]
 VARIANT_NAMES = ("full", "no_do", "no_aux", "no_adapt", "pd")

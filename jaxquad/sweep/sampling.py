@@ -25,8 +25,8 @@ import numpy as np
 
 import jaxquad as jq
 from jaxquad._pytree import _split
-from jaxquad.disturbance_io import disturbance_from_dict
-from jaxquad.gains_io import gains_from_dict
+from jaxquad.io.disturbance_io import disturbance_from_dict
+from jaxquad.io.gains_io import gains_from_dict
 from jaxquad.sweep.config import SCENARIO_PATH, SampleEntry, SweepConfig
 
 _NORMAL = NormalDist()

@@ -23,7 +23,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from jaxquad.metrics import Metrics
+from jaxquad.sim.metrics import Metrics
 from jaxquad.sweep.config import SweepConfig
 
 FORMAT = "jaxquad-sweep/1"

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._pytree import replace
-from jaxquad.params import Params, Switches
+from jaxquad.model.params import Params, Switches
 
 VARIANTS: dict[str, tuple[float, float, float]] = {
     "full": (1.0, 1.0, 1.0),

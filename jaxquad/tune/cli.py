@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxquad.gains_io import save_gains
+from jaxquad.io.gains_io import save_gains
 
 REPORT_KEYS = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_rmse_p95", "pos_ultimate_mean",
                "pos_ultimate_p95", "sat_fraction_mean", "diverged", "failures")  # fmt: skip

@@ -46,8 +46,8 @@ from typing import Annotated, Literal
 
 import pydantic
 
-from jaxquad import toml_io
-from jaxquad.gains_io import pydantic_message
+from jaxquad.io import toml_io
+from jaxquad.io.gains_io import pydantic_message
 from jaxquad.tune.space import TUNABLE
 
 Finite = Annotated[float, pydantic.Field(allow_inf_nan=False)]

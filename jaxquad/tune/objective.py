@@ -1,7 +1,7 @@
 """The tuning objective: a per-sample tracking cost that sees what makes samples fail, and
 its mean (or CVaR) over a batch of sampled plants, disturbances and scenarios.
 
-Per sample, from the metrics accumulated inside the scan (jaxquad.metrics):
+Per sample, from the metrics accumulated inside the scan (jaxquad.sim.metrics):
 
     J = w_track pos_rmse^2 + w_late pos_rmse_late^2 + w_ultimate pos_ultimate_smooth
         + w_yaw yaw_rmse^2 + w_saturation (du_pos_rms^2 + du_att_rms^2)
@@ -20,11 +20,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxquad import layout
 from jaxquad._pytree import pytree_dataclass, replace
-from jaxquad.metrics import Metrics
-from jaxquad.params import Gains, Params
-from jaxquad.rollout import Horizon
+from jaxquad.model.params import Gains, Params
+from jaxquad.sim import layout
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Horizon
 
 
 @pytree_dataclass
@@ -73,7 +73,7 @@ def batch_metrics(
 ) -> Metrics:
     """Metrics of a batch of samples (leading axis where ``in_axes`` is 0) flown with ``gains``:
     shared (unbatched), or with ``gains_axis`` = 0 one gain set per sample on a leading axis;
-    run in the batch-minor layout (jaxquad.layout)."""
+    run in the batch-minor layout (jaxquad.sim.layout)."""
     axes = replace(in_axes, gains=jax.tree.map(lambda _: gains_axis, gains))
     return layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat, truncate=truncate)
 
@@ -89,6 +89,6 @@ def objective(
     truncate: float = 0.0,
 ) -> tuple[jax.Array, Metrics]:
     """(aggregate cost, per-sample metrics) of ``gains`` over the batch ``params``; ``truncate``
-    (s) as in :func:`jaxquad.rollout.metrics_rollout`."""
+    (s) as in :func:`jaxquad.sim.rollout.metrics_rollout`."""
     m = batch_metrics(gains, params, in_axes, horizon, remat, truncate)
     return aggregate(sample_cost(m, weights), cvar), m

@@ -12,11 +12,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxquad as jq
-from jaxquad import layout
 from jaxquad._pytree import get_path
-from jaxquad.gains_io import gains_from_dict, load_gains
-from jaxquad.params import Gains, Params
-from jaxquad.rollout import Horizon
+from jaxquad.io.gains_io import gains_from_dict, load_gains
+from jaxquad.model.params import Gains, Params
+from jaxquad.sim import layout
+from jaxquad.sim.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig, load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig

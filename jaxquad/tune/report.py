@@ -19,9 +19,9 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
-from jaxquad.metrics import LIMIT_NAMES  # noqa: E402
-from jaxquad.params import Gains  # noqa: E402
-from jaxquad.rollout import Horizon  # noqa: E402
+from jaxquad.model.params import Gains  # noqa: E402
+from jaxquad.sim.metrics import LIMIT_NAMES  # noqa: E402
+from jaxquad.sim.rollout import Horizon  # noqa: E402
 from jaxquad.sweep import report as sweep_report  # noqa: E402
 from jaxquad.sweep.config import SweepConfig, load_config  # noqa: E402
 from jaxquad.sweep.sampling import make_sampler  # noqa: E402

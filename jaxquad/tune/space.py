@@ -19,10 +19,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._pytree import get_path, set_path
-from jaxquad.params import Gains
-from jaxquad.validation import GAIN_RULES
+from jaxquad.model.params import Gains
+from jaxquad.model.validation import GAIN_RULES
 
-# Strict lower thresholds of the conditions in jaxquad.validation.GAIN_RULES.
+# Strict lower thresholds of the conditions in jaxquad.model.validation.GAIN_RULES.
 THRESHOLDS = {name: (0.5 if "1/2" in allowed else 0.0) for name, (_, allowed) in GAIN_RULES.items()}
 TUNABLE = tuple(THRESHOLDS)
 

@@ -16,9 +16,9 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._pytree import replace
-from jaxquad.metrics import Metrics
-from jaxquad.params import Params
-from jaxquad.rollout import Horizon, metrics_rollout
+from jaxquad.model.params import Params
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Horizon, metrics_rollout
 
 
 def batch_metrics(params: Params, in_axes: Any, horizon: Horizon, **options: Any) -> Metrics:

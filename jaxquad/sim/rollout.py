@@ -21,13 +21,14 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from jaxquad import closed_loop, metrics
 from jaxquad._pytree import pytree_dataclass
-from jaxquad.closed_loop import Exogenous, Outputs, State
-from jaxquad.integrator import rk4_step_inputs
-from jaxquad.metrics import Accumulator, Metrics
-from jaxquad.params import Params
-from jaxquad.validation import check_horizon
+from jaxquad.model import closed_loop
+from jaxquad.model.closed_loop import Exogenous, Outputs, State
+from jaxquad.model.params import Params
+from jaxquad.model.validation import check_horizon
+from jaxquad.sim import metrics
+from jaxquad.sim.integrator import rk4_step_inputs
+from jaxquad.sim.metrics import Accumulator, Metrics
 
 
 @dataclasses.dataclass(frozen=True)

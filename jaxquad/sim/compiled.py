@@ -3,7 +3,7 @@
 Parameters are call-time arguments, so new values (masses, gains, amplitudes) never
 recompile; only the static horizon, ``save_every`` and the pytree structure do.
 
-A batch runs in the batch-minor layout (:mod:`jaxquad.layout`: the batch is the trailing,
+A batch runs in the batch-minor layout (:mod:`jaxquad.sim.layout`: the batch is the trailing,
 contiguous axis of every array, no ``vmap``), which gives the numbers ``vmap`` gives at several
 times its speed (benchmarks/RESULTS.md). When JAX sees several devices (on a CPU, start Python
 with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` for N cores), a batch whose size
@@ -20,11 +20,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxquad import layout
-from jaxquad.metrics import Metrics
-from jaxquad.params import Params
-from jaxquad.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
-from jaxquad.validation import check_horizon, check_params
+from jaxquad.model.params import Params
+from jaxquad.model.validation import check_horizon, check_params
+from jaxquad.sim import layout
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
 
 DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (SPEC Section 7)
 

@@ -15,8 +15,8 @@ import jax.numpy as jnp
 
 from jaxquad._broadcast import component_max, component_sum, stack
 from jaxquad._pytree import pytree_dataclass
-from jaxquad.closed_loop import Outputs, State
-from jaxquad.params import Gains, Params
+from jaxquad.model.closed_loop import Outputs, State
+from jaxquad.model.params import Gains, Params
 
 LIMIT_NAMES = ("thrust", "tilt", "uz", "torque")
 SMOOTH_POWER = 8  # p of the late-window p-norm: within (1/n)^(1/p) of the max, differentiable

@@ -17,12 +17,12 @@ import jax.numpy as jnp
 import numpy as np
 import pydantic
 
-from jaxquad import toml_io
-from jaxquad.attitude_loop import AttitudeGains
-from jaxquad.command_filter import FilterGains
-from jaxquad.params import Gains
-from jaxquad.position_loop import PositionGains
-from jaxquad.validation import check_gains
+from jaxquad.io import toml_io
+from jaxquad.model.attitude_loop import AttitudeGains
+from jaxquad.model.command_filter import FilterGains
+from jaxquad.model.params import Gains
+from jaxquad.model.position_loop import PositionGains
+from jaxquad.model.validation import check_gains
 
 Finite = Annotated[float, pydantic.Field(strict=False, allow_inf_nan=False)]
 Three = Annotated[list[Finite], pydantic.Field(min_length=3, max_length=3)]

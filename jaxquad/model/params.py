@@ -6,14 +6,14 @@ from __future__ import annotations
 import jax
 
 from jaxquad._pytree import pytree_dataclass
-from jaxquad.adaptive_law import EstimateBounds
-from jaxquad.attitude_loop import AttitudeGains
-from jaxquad.command_filter import FilterGains
-from jaxquad.disturbance import Disturbance
-from jaxquad.plant import Plant, PlantState
-from jaxquad.position_loop import PositionGains
-from jaxquad.reference import Reference
-from jaxquad.saturation import Limits
+from jaxquad.model.adaptive_law import EstimateBounds
+from jaxquad.model.attitude_loop import AttitudeGains
+from jaxquad.model.command_filter import FilterGains
+from jaxquad.model.disturbance import Disturbance
+from jaxquad.model.plant import Plant, PlantState
+from jaxquad.model.position_loop import PositionGains
+from jaxquad.model.reference import Reference
+from jaxquad.model.saturation import Limits
 
 
 @pytree_dataclass

@@ -22,7 +22,7 @@ from jaxquad._pytree import pytree_dataclass
 @pytree_dataclass
 class Disturbance:
     """Amplitudes per channel; step/sinusoid/segment arrays have shape (6, K) (K may be 0).
-    Like every parameter, each may carry trailing batch axes (see :mod:`jaxquad.layout`)."""
+    Like every parameter, each may carry trailing batch axes (see :mod:`jaxquad.sim.layout`)."""
 
     offset: jax.Array  # (6,)
     step_amp: jax.Array  # (6, Ks)

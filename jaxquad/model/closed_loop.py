@@ -13,14 +13,14 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxquad import attitude_loop, command_filter, disturbance, plant, position_loop
 from jaxquad._pytree import pytree_dataclass, replace
-from jaxquad.attitude_loop import AttitudeOutput, AttitudeState
-from jaxquad.command_filter import FilterState
-from jaxquad.params import Params
-from jaxquad.plant import PlantState
-from jaxquad.position_loop import PositionOutput, PositionState
-from jaxquad.reference import RefSample
+from jaxquad.model import attitude_loop, command_filter, disturbance, plant, position_loop
+from jaxquad.model.attitude_loop import AttitudeOutput, AttitudeState
+from jaxquad.model.command_filter import FilterState
+from jaxquad.model.params import Params
+from jaxquad.model.plant import PlantState
+from jaxquad.model.position_loop import PositionOutput, PositionState
+from jaxquad.model.reference import RefSample
 
 
 @pytree_dataclass
@@ -115,7 +115,7 @@ def init(params: Params) -> State:
     _, pos = _position_loop(position, x0, ref, params)
     alpha0 = attitude_loop.desired_attitude(pos.sat.u, ref.psi)
     state = State(plant=x0, position=position, filter=FilterState(h1=alpha0, h2=zeros), attitude=attitude)
-    batch = params.plant.m.shape  # trailing batch axes, () inside vmap (see jaxquad.layout)
+    batch = params.plant.m.shape  # trailing batch axes, () inside vmap (see jaxquad.sim.layout)
     return jax.tree.map(lambda x: jnp.broadcast_to(x, x.shape[: x.ndim - len(batch)] + batch), state)
 
 

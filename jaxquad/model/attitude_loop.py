@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import jax
 
-from jaxquad import adaptive_law, auxiliary, fastmath, observer, sliding_mode
+from jaxquad import _fastmath as fastmath
 from jaxquad._broadcast import stack
 from jaxquad._pytree import pytree_dataclass
-from jaxquad.adaptive_law import EstimateBounds
-from jaxquad.plant import PlantState, euler_coupling
-from jaxquad.saturation import Limits, saturate_torque
+from jaxquad.model import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad.model.adaptive_law import EstimateBounds
+from jaxquad.model.plant import PlantState, euler_coupling
+from jaxquad.model.saturation import Limits, saturate_torque
 
 
 @pytree_dataclass

@@ -12,14 +12,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad import disturbance, reference
-from jaxquad.adaptive_law import EstimateBounds
-from jaxquad.attitude_loop import AttitudeGains
-from jaxquad.command_filter import FilterGains
-from jaxquad.params import Gains, Nominal, Params, Switches, Thresholds
-from jaxquad.plant import Plant, PlantState
-from jaxquad.position_loop import PositionGains
-from jaxquad.saturation import Limits
+from jaxquad.model import disturbance, reference
+from jaxquad.model.adaptive_law import EstimateBounds
+from jaxquad.model.attitude_loop import AttitudeGains
+from jaxquad.model.command_filter import FilterGains
+from jaxquad.model.params import Gains, Nominal, Params, Switches, Thresholds
+from jaxquad.model.plant import Plant, PlantState
+from jaxquad.model.position_loop import PositionGains
+from jaxquad.model.saturation import Limits
 
 PRESETS = ("default", "paper")
 SCENARIOS = ("A", "B")

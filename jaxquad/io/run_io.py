@@ -9,9 +9,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from jaxquad.metrics import Metrics
-from jaxquad.params import Params
-from jaxquad.rollout import Trajectory
+from jaxquad.model.params import Params
+from jaxquad.sim.metrics import Metrics
+from jaxquad.sim.rollout import Trajectory
 
 
 def metrics_dict(metrics: Metrics) -> dict:

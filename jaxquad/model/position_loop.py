@@ -6,13 +6,13 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxquad import adaptive_law, auxiliary, observer, sliding_mode
 from jaxquad._broadcast import component_sum
 from jaxquad._pytree import pytree_dataclass
-from jaxquad.adaptive_law import EstimateBounds
-from jaxquad.plant import PlantState
-from jaxquad.reference import RefSample
-from jaxquad.saturation import Limits, VirtualInput, saturate_virtual_input
+from jaxquad.model import adaptive_law, auxiliary, observer, sliding_mode
+from jaxquad.model.adaptive_law import EstimateBounds
+from jaxquad.model.plant import PlantState
+from jaxquad.model.reference import RefSample
+from jaxquad.model.saturation import Limits, VirtualInput, saturate_virtual_input
 
 
 @pytree_dataclass

@@ -5,7 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxquad import fastmath
+from jaxquad import _fastmath as fastmath
 from jaxquad._broadcast import stack
 from jaxquad._pytree import pytree_dataclass
 

@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from jaxquad._pytree import leaf_paths
-from jaxquad.params import Gains, Params
+from jaxquad.model.params import Gains, Params
 
 Rule = tuple[Callable[[np.ndarray], np.ndarray], str]
 

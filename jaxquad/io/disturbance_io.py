@@ -1,4 +1,4 @@
-"""Disturbance files: a :class:`~jaxquad.disturbance.Disturbance` as TOML, replayable by
+"""Disturbance files: a :class:`~jaxquad.model.disturbance.Disturbance` as TOML, replayable by
 ``jaxquad simulate --disturbance FILE`` and by sweeps.
 
 Keys are the fields of ``Disturbance``: ``offset`` (6 numbers), ``step_amp``, ``step_onset``,
@@ -15,9 +15,10 @@ from typing import Annotated
 import numpy as np
 import pydantic
 
-from jaxquad import disturbance, toml_io
-from jaxquad.disturbance import Disturbance
-from jaxquad.gains_io import pydantic_message
+from jaxquad.io import toml_io
+from jaxquad.io.gains_io import pydantic_message
+from jaxquad.model import disturbance
+from jaxquad.model.disturbance import Disturbance
 
 Finite = Annotated[float, pydantic.Field(allow_inf_nan=False)]
 Rows = Annotated[list[list[Finite]], pydantic.Field(min_length=6, max_length=6)]
