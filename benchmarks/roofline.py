@@ -57,14 +57,14 @@ def step_cost(size: int, dtype: str) -> dict[str, dict[str, float]]:
     params, axes = _common.monte_carlo_batch(size, dtype)
     n = horizon.n_steps
     with jax.numpy_rank_promotion("allow"):
-        p = layout.to_batch_minor(params, axes, size)
-        carry = rollout._initial_carry(p, horizon)
-        flat = rollout._flat(p)
+        p = layout.to_batch_minor(params, axes)
+        carry = rollout._initial_carry(p, horizon, (size,))
+        flat = rollout._flat(p, (size,))
         x, acc, _, inputs = carry
         state = flat.unravel(x)
         _, out = closed_loop.field(state, inputs[0], p)
         parts = {
-            "step": (lambda p, c: rollout._step(p, horizon, c, jnp.asarray(0))[0], (p, carry)),
+            "step": (lambda p, c: rollout._step(p, horizon, c, jnp.asarray(0)), (p, carry)),
             "vector field": (lambda p, x, u: closed_loop.field(flat.unravel(x), u, p), (p, x, inputs[0])),
             "metrics update": (
                 lambda p, a, s, o: metrics.update(a, jnp.asarray(0), s, o, p, n, horizon.dt),

@@ -78,7 +78,7 @@ def main() -> int:
     forward = jax.jit(lambda copies: problem.sample_costs(copies)[0])
 
     def total(copies):  # (sum_i J_i, J_i): its gradient is every sample's own g_i
-        costs = problem.sample_costs(copies, remat=True)[0]
+        costs = problem.sample_costs(copies)[0]
         return jnp.sum(costs), costs
 
     per_sample_grad = jax.jit(jax.value_and_grad(total, has_aux=True))

@@ -9,6 +9,7 @@ The core is pure JAX: :func:`make` builds the parameter pytree of a preset and s
 from jaxquad._pytree import get_path as get_path
 from jaxquad._pytree import leaf_paths as leaf_paths
 from jaxquad._pytree import set_path as set_path
+from jaxquad.model import disturbance as disturbance
 from jaxquad.model.closed_loop import Outputs as Outputs
 from jaxquad.model.closed_loop import State as State
 from jaxquad.model.closed_loop import derivative as derivative

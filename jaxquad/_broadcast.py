@@ -20,14 +20,14 @@ def stack(arrays: Sequence[jax.Array]) -> jax.Array:
 
 def component_sum(x: jax.Array) -> jax.Array:
     """Sum over the leading (component) axis, e.g. a dot product ``component_sum(a * b)``."""
-    return functools.reduce(operator.add, list(x))
+    return functools.reduce(operator.add, jnp.unstack(x))
 
 
 def component_max(x: jax.Array) -> jax.Array:
     """Maximum over the leading (component) axis."""
-    return functools.reduce(jnp.maximum, list(x))
+    return functools.reduce(jnp.maximum, jnp.unstack(x))
 
 
 def component_any(x: jax.Array) -> jax.Array:
     """Logical or over the leading (component) axis."""
-    return functools.reduce(operator.or_, list(x))
+    return functools.reduce(operator.or_, jnp.unstack(x))

@@ -61,10 +61,10 @@ def test_jit_equals_eager_on_a_few_steps():
 def test_python_loop_of_steps_equals_the_scan():
     p = jq.make("default", "A")
     horizon = jq.Horizon(0.05, 1e-3)
-    carry = rollout._initial_carry(p, horizon)
+    carry = rollout._initial_carry(p, horizon, ())
     step = jax.jit(partial(rollout._step, p, horizon))
     for k in range(horizon.n_steps):
-        carry, _ = step(carry, jnp.asarray(k))
+        carry = step(carry, jnp.asarray(k))
     looped, _ = rollout._final_sample(p, horizon, carry)
     scanned = jq.simulate_metrics(p, horizon)
     for a, b in zip(_leaves(looped), _leaves(scanned), strict=True):
@@ -85,7 +85,7 @@ def test_new_values_of_mass_gains_and_amplitudes_do_not_retrace():
     batched, axes = jq.stack(_variants())
     jq.simulate_batch(batched, axes, SHORT)
     size = compiled._batch._cache_size()
-    scaled = jq.params.Params(
+    scaled = jq.Params(
         **{
             **vars(batched),
             **{k: jax.tree.map(lambda x: 1.01 * x, getattr(batched, k)) for k in ("plant", "gains", "disturbance")},

@@ -1,5 +1,8 @@
 """Gradients through the whole rollout: against central finite differences at a smooth
-point, with and without rematerialisation, and free of NaN where limits act."""
+point, the discrete adjoint against JAX's own reverse mode through the scan (every carry
+stored, and checkpointed segments), and free of NaN where limits act."""
+
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -8,7 +11,7 @@ import pytest
 from helpers import hover_params, smooth_params
 
 import jaxquad as jq
-from jaxquad.sim import rollout
+from jaxquad.sim import adjoint, rollout
 
 PATHS = [
     "gains.position.alpha[0]",
@@ -22,8 +25,8 @@ PATHS = [
 ]
 
 
-def _cost(params, horizon, remat=False):
-    m = rollout.metrics_rollout(params, horizon, remat=remat)
+def _cost(params, horizon, rollout_fn=rollout.metrics_rollout):
+    m = rollout_fn(params, horizon)
     return m.pos_rmse**2 + m.yaw_rmse**2
 
 
@@ -48,12 +51,14 @@ def test_gradient_matches_central_differences_at_a_smooth_point(path, smooth_gra
     assert abs(grad - fd) <= 1e-5 * abs(fd), (grad, fd)
 
 
-def test_rematerialised_gradient_equals_the_stored_one():
+@pytest.mark.parametrize("memory", [adjoint.MEMORY, 1])  # every carry stored; checkpoints every 40 steps
+def test_adjoint_gradient_equals_reverse_mode_through_the_scan(memory):
     p = jq.make("default", "A")
     horizon = jq.Horizon(1.0, 1e-3)
-    g_plain = jax.jit(jax.grad(lambda q: _cost(q, horizon)))(p)
-    g_remat = jax.jit(jax.grad(lambda q: _cost(q, horizon, remat=True)))(p)
-    for a, b in zip(jax.tree.leaves(g_plain), jax.tree.leaves(g_remat), strict=True):
+    g_plain = jax.jit(jax.grad(lambda q: _cost(q, horizon, rollout.plain_metrics_rollout)))(p)
+    adjoint_rollout = partial(rollout.metrics_rollout, adjoint_memory=memory)
+    g_adjoint = jax.jit(jax.grad(lambda q: _cost(q, horizon, adjoint_rollout)))(p)
+    for a, b in zip(jax.tree.leaves(g_plain), jax.tree.leaves(g_adjoint), strict=True):
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-14)
 
 
@@ -62,10 +67,10 @@ def test_truncated_gradients_keep_values_and_cut_only_across_segments():
     the state's influence: the gradient of the initial position then sees only the first
     segment, whose cost share is small, so it shrinks."""
     p = jq.make("default", "A")
-    horizon = jq.Horizon(0.4, 1e-3)  # 400 steps in chunks of 20
+    horizon = jq.Horizon(0.4, 1e-3)
 
     def cost(q, truncate):
-        m = rollout.metrics_rollout(q, horizon, remat=True, truncate=truncate)
+        m = rollout.metrics_rollout(q, horizon, truncate=truncate)
         return m.pos_rmse**2, m
 
     grad = jax.jit(jax.grad(cost, has_aux=True), static_argnums=1)
@@ -84,7 +89,7 @@ def _all_finite(tree) -> list[str]:
 
 
 def _long_cost(q):
-    m = rollout.metrics_rollout(q, jq.Horizon(20.0, 1e-3), remat=True)
+    m = rollout.metrics_rollout(q, jq.Horizon(20.0, 1e-3))
     return m.pos_rmse**2 + m.pos_ultimate + m.yaw_ultimate + m.pos_max
 
 

@@ -18,6 +18,6 @@ def test_batch_minor_layout_equals_vmap():
     horizon = jq.Horizon(2.0, 1e-3)
     by_vmap = jq.simulate_batch(batch, axes, horizon)
     with jax.numpy_rank_promotion("allow"):
-        minor = jax.jit(lambda p: rollout.metrics_rollout(layout.to_batch_minor(p, axes, 3), horizon))(batch)
+        minor = jax.jit(lambda p: rollout.metrics_rollout(layout.to_batch_minor(p, axes), horizon, (3,)))(batch)
     for a, b in zip(jax.tree.leaves(layout.metrics_to_batch_major(minor, 3)), jax.tree.leaves(by_vmap), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-14)

@@ -256,7 +256,7 @@ def test_smoothing_flies_each_sample_with_its_own_fixed_gain_offset(tmp_path):
         np.testing.assert_array_equal(offsets["attitude.c"][i], again["attitude.c"][i])
         gains = p.space.gains({k: raw[k] + offsets[k][i] for k in raw}, p.base)
         one = sample_one(load_config(config.resolve(config.train)), i, "float64")  # training sample i is index i
-        m = batch_metrics(gains, one, jax.tree.map(lambda _: None, p.in_axes), p.horizon, remat=False)
+        m = batch_metrics(gains, one, jax.tree.map(lambda _: None, p.in_axes), p.horizon)
         costs.append(float(sample_cost(m, p.weights)[0]))
     value = float(p.values({k: v[None] for k, v in raw.items()}, p.params)[0])
     assert value == pytest.approx(np.mean(costs), rel=1e-10)

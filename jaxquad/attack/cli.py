@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         "dt": args.dt,
         "budget": {
             "rollouts": settings.restarts * settings.steps,
-            "counting": "one gradient evaluation (forward + backward through the rematerialised rollout) of one "
+            "counting": "one gradient evaluation (forward + backward through the rollout's discrete adjoint) of one "
             "restart = one rollout; random search draws the same number of members, in batches of the same size",
         },
         "runs": {},

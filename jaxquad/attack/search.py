@@ -3,7 +3,7 @@ and random search at the same number of rollouts.
 
 Objective: a smooth surrogate of pos_ultimate from :class:`jaxquad.sim.metrics.Metrics`
 (``pos_ultimate_smooth``, the late-window 8-norm of |e_p|, or ``pos_rmse_late``), differentiated
-through the whole rematerialised rollout (O(sqrt N) memory). Every evaluated member also gives
+through the whole rollout (the discrete adjoint of jq.simulate_batch, memory-bounded). Every evaluated member also gives
 its exact pos_ultimate, and each method keeps the member with the largest one.
 
 Budget: one gradient evaluation (forward and backward through the rollout, for one restart)
@@ -27,7 +27,7 @@ from tqdm.auto import trange
 from jaxquad._pytree import replace
 from jaxquad.attack.family import Bounds, Coordinates, project, sample, to_disturbance
 from jaxquad.model.params import Params
-from jaxquad.sim import layout
+from jaxquad.sim.compiled import simulate_batch
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon
 
@@ -50,16 +50,16 @@ class Result:
         return self.wall_s / self.rollouts
 
 
-def batch_metrics(x: Coordinates, params: Params, bounds: Bounds, horizon: Horizon, remat: bool) -> Metrics:
-    """Metrics of a batch of members (leading axis R) under ``params``, run batch-minor."""
+def batch_metrics(x: Coordinates, params: Params, bounds: Bounds, horizon: Horizon) -> Metrics:
+    """Metrics of a batch of members (leading axis R) under ``params`` (``jq.simulate_batch``)."""
     dist = jax.vmap(to_disturbance, in_axes=(0, None))(x, bounds)
     dist = replace(dist, pwc_duration=bounds.pwc_duration)
     shared = jax.tree.map(lambda _: None, params)
     in_axes = replace(shared, disturbance=replace(jax.tree.map(lambda _: 0, dist), pwc_duration=None))
-    return layout.batch_metrics(replace(params, disturbance=dist), in_axes, horizon, remat=remat)
+    return simulate_batch(replace(params, disturbance=dist), in_axes, horizon)
 
 
-_forward = jax.jit(partial(batch_metrics, remat=False), static_argnames="horizon")
+_forward = jax.jit(batch_metrics, static_argnames="horizon")
 
 
 @partial(jax.jit, static_argnames=("horizon", "surrogate"))
@@ -69,7 +69,7 @@ def _value_and_grad(
     """Metrics of a batch and the gradient of each member's surrogate (non-finite entries 0)."""
 
     def total(x):
-        m = batch_metrics(x, params, bounds, horizon, remat=True)
+        m = batch_metrics(x, params, bounds, horizon)
         return jnp.sum(getattr(m, surrogate)), m
 
     grads, m = jax.grad(total, has_aux=True)(x)

@@ -101,9 +101,10 @@ def field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]
     return State(plant_dot, position_dot, filter_dot, attitude_dot), outputs
 
 
-def init(params: Params) -> State:
+def init(params: Params, batch: tuple[int, ...] = ()) -> State:
     """SPEC Section 7: plant at ``params.initial``, dhat(0) = 0 (z = -lam * rate), beta = 0,
-    estimates from the nominal model, filter at h1(0) = alpha(0), h2(0) = 0."""
+    estimates from the nominal model, filter at h1(0) = alpha(0), h2(0) = 0; every leaf broadcast
+    to the trailing ``batch`` axes (the batch-minor layout of jaxquad.sim.layout; () for one run)."""
     x0 = params.initial
     gains = params.gains
     zeros = jnp.zeros_like(x0.p)
@@ -115,7 +116,6 @@ def init(params: Params) -> State:
     _, pos = _position_loop(position, x0, ref, params)
     alpha0 = attitude_loop.desired_attitude(pos.sat.u, ref.psi)
     state = State(plant=x0, position=position, filter=FilterState(h1=alpha0, h2=zeros), attitude=attitude)
-    batch = params.plant.m.shape  # trailing batch axes, () inside vmap (see jaxquad.sim.layout)
     return jax.tree.map(lambda x: jnp.broadcast_to(x, x.shape[: x.ndim - len(batch)] + batch), state)
 
 

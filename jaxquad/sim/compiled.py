@@ -5,37 +5,40 @@ recompile; only the static horizon, ``save_every`` and the pytree structure do.
 
 A batch runs in the batch-minor layout (:mod:`jaxquad.sim.layout`: the batch is the trailing,
 contiguous axis of every array, no ``vmap``), which gives the numbers ``vmap`` gives at several
-times its speed (benchmarks/RESULTS.md). When JAX sees several devices (on a CPU, start Python
-with ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` for N cores), a batch whose size
-they divide is split over them, each device running its share on its own core.
+times its speed (benchmarks/RESULTS.md). It is split over ``jax.devices()`` by ``shard_map``
+(on a CPU, one device per core: the ``jaxquad`` command line asks XLA for them) and run on each
+device in blocks of at most ``BLOCK`` samples, whose working set stays in the L2 cache. Every
+block holds a multiple of ``LANES`` samples (the batch is padded with copies of its last
+sample), so each sample runs through the same vectorised code whatever the batch size and
+device count, and its results do not depend on them.
+
+``jax.grad`` of :func:`simulate_batch` is the discrete adjoint of :mod:`jaxquad.sim.adjoint`:
+memory bounded at any horizon, at a few forward passes.
 """
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
+from jax.sharding import Mesh, PartitionSpec
 
 from jaxquad.model.params import Params
 from jaxquad.model.validation import check_horizon, check_params
-from jaxquad.sim import layout
+from jaxquad.sim import adjoint, layout
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
 
 DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (SPEC Section 7)
+BLOCK = 1024  # samples per device and block: the rows of one step stay in a 1 MiB L2 (RESULTS.md)
+LANES = 16  # blocks are multiples of this (the widest float32 vector), so no sample runs in a loop tail
 
-_metrics = jax.jit(metrics_rollout, static_argnames=("horizon", "remat", "unroll"))
+_metrics = jax.jit(metrics_rollout, static_argnames=("horizon", "batch", "unroll", "truncate", "adjoint_memory"))
 _trajectory = jax.jit(trajectory_rollout, static_argnames=("horizon", "save_every"))
-
-
-@partial(jax.jit, static_argnames=("in_axes", "horizon", "unroll"))
-def _batch(params: Params, in_axes: Any, horizon: Horizon, unroll: int) -> Metrics:
-    axes = jax.tree.unflatten(jax.tree.structure(params), in_axes)
-    return layout.batch_metrics(params, axes, horizon, unroll=unroll)
 
 
 def simulate(params: Params, horizon: Horizon = DEFAULT_HORIZON, save_every: int = 10) -> tuple[Metrics, Trajectory]:
@@ -51,33 +54,73 @@ def simulate_metrics(params: Params, horizon: Horizon = DEFAULT_HORIZON) -> Metr
     return _metrics(params, horizon=horizon)
 
 
-def simulate_batch(params: Params, in_axes: Any, horizon: Horizon = DEFAULT_HORIZON, unroll: int = 1) -> Metrics:
-    """Metrics of a batch: ``in_axes`` mirrors ``params`` (0 for batched leaves, None for shared)."""
+def simulate_batch(
+    params: Params, in_axes: Any, horizon: Horizon = DEFAULT_HORIZON, *, truncate: float = 0.0, unroll: int = 1
+) -> Metrics:
+    """Metrics of a batch, with a leading batch axis: ``in_axes`` mirrors ``params`` (the batch
+    axis of a batched leaf, None for a shared one), as for ``jax.vmap``. Differentiable in every
+    leaf (batched or shared) by the discrete adjoint; ``truncate`` (s) as in
+    :func:`jaxquad.sim.rollout.metrics_rollout`."""
     check_params(params)
-    flat_axes = tuple(layout.axes_leaves(in_axes))
     if unroll < 1:
         raise ValueError(f"unroll = {unroll!r}: must be a positive integer")
-    return _batch(_spread(params, flat_axes), flat_axes, horizon, unroll)
+    return _batch(params, tuple(layout.axes_leaves(in_axes)), horizon, truncate, unroll)
 
 
-def _spread(params: Params, flat_axes: tuple[int | None, ...]) -> Params:
-    """Concrete parameters split over the devices along the batch (shared leaves replicated),
-    when there are several devices and they divide the batch; anything else as it is."""
+def split(size: int, devices: int) -> tuple[int, int]:
+    """(blocks per device, samples per block) for a batch of ``size`` on ``devices``: the fewest
+    blocks of at most BLOCK samples, each a multiple of LANES."""
+    per_device = math.ceil(size / devices)
+    blocks = math.ceil(per_device / BLOCK)
+    return blocks, LANES * math.ceil(per_device / (blocks * LANES))
+
+
+@partial(jax.jit, static_argnames=("axes", "horizon", "truncate", "unroll"))
+def _batch(params: Params, axes: tuple[int | None, ...], horizon: Horizon, truncate: float, unroll: int) -> Metrics:
+    treedef = jax.tree.structure(params)
+    leaves = [x if a is None else jnp.moveaxis(x, a, 0) for x, a in zip(jax.tree.leaves(params), axes, strict=True)]
+    size = layout.batch_size(jax.tree.unflatten(treedef, leaves), jax.tree.unflatten(treedef, list(axes)))
     devices = jax.devices()
-    leaves = jax.tree.leaves(params)
-    batched = [x for x, a in zip(leaves, flat_axes, strict=True) if a is not None]
-    if len(devices) < 2 or not batched or any(isinstance(x, jax.core.Tracer) for x in leaves):
-        return params
-    if any(a not in (None, 0) for a in flat_axes) or batched[0].shape[0] % len(devices):
-        return params
+    blocks, block = split(size, len(devices))
+    total = len(devices) * blocks * block
+    leaves = [x if a is None else _pad(x, total) for x, a in zip(leaves, axes, strict=True)]
+    memory = adjoint.MEMORY // (len(devices) * blocks)
+
+    def local(*leaves: jax.Array) -> Metrics:
+        """One device's share: its blocks one after another."""
+
+        def run(block_leaves: list[jax.Array]) -> Metrics:
+            p = jax.tree.unflatten(treedef, block_leaves)
+            return layout.batch_metrics(p, in_axes, horizon, unroll=unroll, truncate=truncate, adjoint_memory=memory)
+
+        in_axes = jax.tree.unflatten(treedef, [None if a is None else 0 for a in axes])
+        if blocks == 1:
+            return run(list(leaves))
+        shaped = [x if a is None else x.reshape(blocks, block, *x.shape[1:]) for x, a in zip(leaves, axes, strict=True)]
+        batched = [i for i, a in enumerate(axes) if a is not None]
+
+        def one(xs: list[jax.Array]) -> Metrics:
+            merged = list(shaped)
+            for i, x in zip(batched, xs, strict=True):
+                merged[i] = x
+            return run(merged)
+
+        out = jax.lax.map(one, [shaped[i] for i in batched])
+        return jax.tree.map(lambda x: x.reshape(blocks * block, *x.shape[2:]), out)
+
     mesh = Mesh(np.asarray(devices), ("batch",))
+    specs = tuple(PartitionSpec() if a is None else PartitionSpec("batch") for a in axes)
+    metrics = jax.shard_map(local, mesh=mesh, in_specs=specs, out_specs=PartitionSpec("batch"), check_vma=False)(
+        *leaves
+    )
+    return jax.tree.map(lambda x: x[:size], metrics)
 
-    def put(x: Any, axis: int | None) -> jax.Array:
-        return jax.device_put(
-            jnp.asarray(x), NamedSharding(mesh, PartitionSpec() if axis is None else PartitionSpec("batch"))
-        )
 
-    return jax.tree.unflatten(jax.tree.structure(params), [put(x, a) for x, a in zip(leaves, flat_axes, strict=True)])
+def _pad(x: jax.Array, total: int) -> jax.Array:
+    """``x`` with its leading (batch) axis extended to ``total`` by copies of its last entry."""
+    return (
+        jnp.concatenate([x, jnp.broadcast_to(x[-1:], (total - x.shape[0], *x.shape[1:]))]) if total > x.shape[0] else x
+    )
 
 
 def stack(samples: list[Params]) -> tuple[Params, Params]:

@@ -15,7 +15,6 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxquad._pytree import replace
 from jaxquad.model.params import Params
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, metrics_rollout
@@ -26,8 +25,8 @@ def batch_metrics(params: Params, in_axes: Any, horizon: Horizon, **options: Any
     ``in_axes`` is 0), run batch-minor; metrics with a leading batch axis, as ``vmap`` gives."""
     size = batch_size(params, in_axes)
     with jax.numpy_rank_promotion("allow"):  # shared (..., 1) leaves broadcast against (..., B)
-        minor = to_batch_minor(params, in_axes, size)
-        return metrics_to_batch_major(metrics_rollout(minor, horizon, **options), size)
+        minor = to_batch_minor(params, in_axes)
+        return metrics_to_batch_major(metrics_rollout(minor, horizon, (size,), **options), size)
 
 
 def batch_size(params: Params, in_axes: Any) -> int:
@@ -39,16 +38,15 @@ def batch_size(params: Params, in_axes: Any) -> int:
     return sizes.pop() if sizes else 1
 
 
-def to_batch_minor(params: Params, in_axes: Any, size: int) -> Params:
+def to_batch_minor(params: Params, in_axes: Any) -> Params:
     """Move the batch axis of batched leaves (``in_axes`` 0) last; give shared leaves a
-    trailing axis of 1 so they broadcast; broadcast the mass to (size,) to fix the batch shape."""
+    trailing axis of 1 so they broadcast against the batch."""
 
     def move(x: jax.Array, axis: int | None) -> jax.Array:
         return x[..., None] if axis is None else jnp.moveaxis(x, axis, -1)
 
     leaves = [move(x, a) for x, a in zip(jax.tree.leaves(params), axes_leaves(in_axes), strict=True)]
-    out = jax.tree.unflatten(jax.tree.structure(params), leaves)
-    return replace(out, plant=replace(out.plant, m=jnp.broadcast_to(out.plant.m, (size,))))
+    return jax.tree.unflatten(jax.tree.structure(params), leaves)
 
 
 def metrics_to_batch_major(metrics: Metrics, size: int) -> Metrics:

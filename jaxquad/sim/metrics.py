@@ -19,6 +19,9 @@ from jaxquad.model.closed_loop import Outputs, State
 from jaxquad.model.params import Gains, Params
 
 LIMIT_NAMES = ("thrust", "tilt", "uz", "torque")
+# Accumulator fields whose update reads another field (besides its own): the adjoint differentiates
+# only the fields an objective uses and those they read (jaxquad.sim.adjoint).
+READS = {"C_required": ("V0",)}
 SMOOTH_POWER = 8  # p of the late-window p-norm: within (1/n)^(1/p) of the max, differentiable
 
 

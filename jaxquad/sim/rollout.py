@@ -1,7 +1,7 @@
 """Rollouts: RK4 ``lax.scan``ned over the integer step index (SPEC Section 7), two modes.
 
 * :func:`metrics_rollout`: metrics only, accumulated inside the scan (memory independent of
-  the horizon); optional rematerialisation for gradients through long horizons.
+  the horizon); its gradient is the discrete adjoint of :mod:`jaxquad.sim.adjoint`.
 * :func:`trajectory_rollout`: the same metrics plus the signals every ``save_every`` steps.
 
 Step k runs from t_k = k dt (computed from the integer k) to t_k + dt; the estimates are
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 import math
 import operator
 from functools import partial
@@ -26,7 +27,7 @@ from jaxquad.model import closed_loop
 from jaxquad.model.closed_loop import Exogenous, Outputs, State
 from jaxquad.model.params import Params
 from jaxquad.model.validation import check_horizon
-from jaxquad.sim import metrics
+from jaxquad.sim import adjoint, metrics
 from jaxquad.sim.integrator import rk4_step_inputs
 from jaxquad.sim.metrics import Accumulator, Metrics
 
@@ -81,17 +82,15 @@ class _Flat:
 
     def unravel(self, x: jax.Array) -> State:
         sizes = [math.prod(c) for c in self.components]
-        starts = [sum(sizes[:i]) for i in range(len(sizes))]
+        parts = jnp.split(x, list(itertools.accumulate(sizes[:-1])))  # one split: its transpose is one concatenate
         return jax.tree.unflatten(
-            self.treedef,
-            [x[a : a + n].reshape(c + self.batch) for a, n, c in zip(starts, sizes, self.components, strict=True)],
+            self.treedef, [part.reshape(c + self.batch) for part, c in zip(parts, self.components, strict=True)]
         )
 
 
-def _flat(params: Params) -> _Flat:
-    """The flat layout of the state for these parameters (batch shape: that of the mass)."""
-    batch = params.plant.m.shape
-    leaves, treedef = jax.tree.flatten(jax.eval_shape(closed_loop.init, params))
+def _flat(params: Params, batch: tuple[int, ...]) -> _Flat:
+    """The flat layout of the state for these parameters and trailing batch axes."""
+    leaves, treedef = jax.tree.flatten(jax.eval_shape(partial(closed_loop.init, batch=batch), params))
     return _Flat(treedef, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
 
 
@@ -101,14 +100,11 @@ def _stage_inputs(params: Params, horizon: Horizon, k: jax.Array) -> StageInputs
     return tuple(closed_loop.exogenous(s, params) for s in (t, t + 0.5 * horizon.dt, t + horizon.dt))
 
 
-def _step(params: Params, horizon: Horizon, carry: Carry, k: jax.Array) -> tuple[Carry, None]:
-    """One RK4 step from sample k, adding sample k to the metrics.
-
-    The stage inputs of step k arrive in the carry and those of step k + 1 leave in it: they
-    depend on time only, so they are computed once per step for the whole batch, and the carry
-    makes XLA store them rather than fuse (and so repeat) them into every sample's arithmetic."""
-    x, acc, frozen, inputs = carry
-    flat = _flat(params)
+def _advance(
+    params: Params, horizon: Horizon, x: jax.Array, acc: Accumulator, inputs: StageInputs, k: jax.Array
+) -> tuple[jax.Array, Accumulator]:
+    """The RK4 step from sample k (estimates clipped after it) and the metrics with sample k added."""
+    flat = _flat(params, x.shape[1:])
 
     def field(exo: Exogenous, y: jax.Array) -> tuple[jax.Array, Outputs]:
         slope, out = closed_loop.field(flat.unravel(y), exo, params)
@@ -116,73 +112,97 @@ def _step(params: Params, horizon: Horizon, carry: Carry, k: jax.Array) -> tuple
 
     new, out = rk4_step_inputs(field, inputs, horizon.dt, x)
     acc = metrics.update(acc, k, flat.unravel(x), out, params, horizon.n_steps, horizon.dt)
-    new = flat.ravel(closed_loop.clip_estimates(flat.unravel(new), params))
+    return flat.ravel(closed_loop.clip_estimates(flat.unravel(new), params)), acc
+
+
+def _step(params: Params, horizon: Horizon, carry: Carry, k: jax.Array) -> Carry:
+    """One step of the fast path, freezing a sample whose new state leaves the blow-up bound.
+
+    The stage inputs of step k arrive in the carry and those of step k + 1 leave in it: they
+    depend on time only, so they are computed once per step for the whole batch, and the carry
+    makes XLA store them rather than fuse (and so repeat) them into every sample's arithmetic."""
+    x, acc, frozen, inputs = carry
+    new, acc = _advance(params, horizon, x, acc, inputs, k)
     frozen = frozen | ~_within(new, params.thresholds.blowup)
-    return (jnp.where(frozen, x, new), acc, frozen, _stage_inputs(params, horizon, k + 1)), None
+    return jnp.where(frozen, x, new), acc, frozen, _stage_inputs(params, horizon, k + 1)
 
 
 def _within(x: jax.Array, blowup: jax.Array) -> jax.Array:
     """Per sample: every state finite and at most ``blowup`` in magnitude (|x| <= blowup is false
     for NaN and inf), as elementwise ANDs over the 40 rows, which XLA fuses into one loop."""
-    return functools.reduce(operator.and_, list(jnp.abs(x) <= blowup))
+    return functools.reduce(operator.and_, jnp.unstack(jnp.abs(x) <= blowup))
 
 
-def _steps(params: Params, horizon: Horizon, carry: Carry, ks: jax.Array, remat: bool, unroll: int) -> Carry:
-    body = partial(_step, params, horizon)
-    if remat:
-        body = jax.checkpoint(body)
-    return jax.lax.scan(body, carry, ks, unroll=unroll)[0]
+def _forward(
+    params: Params, carry: adjoint.Carry, ks: jax.Array, store: bool, *, horizon: Horizon, unroll: int
+) -> tuple[adjoint.Carry, adjoint.Carry | None]:
+    """The fast path over the steps ``ks``: the carry after them and, with ``store``, the carry
+    (x, acc, frozen) entering each step (stacked)."""
+
+    def body(c: Carry, k: jax.Array) -> tuple[Carry, adjoint.Carry | None]:
+        return _step(params, horizon, c, k), (c[:3] if store else None)
+
+    final, stored = jax.lax.scan(body, (*carry, _stage_inputs(params, horizon, ks[0])), ks, unroll=unroll)
+    return final[:3], stored
 
 
-def _chunk_size(n_steps: int) -> int:
-    """The divisor of n_steps nearest sqrt(n_steps): two-level checkpointing in O(sqrt N) memory."""
-    divisors = [d for d in range(1, n_steps + 1) if n_steps % d == 0]
-    return min(divisors, key=lambda d: abs(d - math.sqrt(n_steps)))
+def _adjoint_step(
+    params: Params, x: jax.Array, acc: Accumulator, frozen_next: jax.Array, k: jax.Array, *, horizon: Horizon
+) -> tuple[jax.Array, Accumulator]:
+    """:func:`_step` as the adjoint differentiates it: the stage inputs computed from k, and the
+    next frozen flags given (they have no derivative)."""
+    new, acc = _advance(params, horizon, x, acc, _stage_inputs(params, horizon, k), k)
+    return jnp.where(frozen_next, x, new), acc
 
 
 def _final_sample(params: Params, horizon: Horizon, carry: Carry) -> tuple[Metrics, State]:
     x, acc, frozen, inputs = carry
-    state = _flat(params).unravel(x)
+    state = _flat(params, x.shape[1:]).unravel(x)
     n = horizon.n_steps
     _, out = closed_loop.field(state, inputs[0], params)  # the signals at t_N = N dt
     acc = metrics.update(acc, jnp.asarray(n), state, out, params, n, horizon.dt)
     return metrics.finalize(acc, params, n, frozen), state
 
 
-def _initial_carry(params: Params, horizon: Horizon) -> Carry:
-    """Initial state, empty metrics, the frozen flags and the stage inputs of step 0; the batch
-    shape is that of the mass."""
-    m = params.plant.m
+def _initial_carry(params: Params, horizon: Horizon, batch: tuple[int, ...]) -> Carry:
+    """Initial state, empty metrics, the frozen flags and the stage inputs of step 0, for the
+    trailing ``batch`` axes (() for one run)."""
     inputs = _stage_inputs(params, horizon, jnp.asarray(0))
-    x = _flat(params).ravel(closed_loop.init(params))
-    return x, metrics.empty(m.dtype, m.shape), jnp.zeros(m.shape, bool), inputs
+    x = _flat(params, batch).ravel(closed_loop.init(params, batch))
+    return x, metrics.empty(params.plant.m.dtype, batch), jnp.zeros(batch, bool), inputs
 
 
 def metrics_rollout(
-    params: Params, horizon: Horizon, remat: bool = False, unroll: int = 1, truncate: float = 0.0
+    params: Params,
+    horizon: Horizon,
+    batch: tuple[int, ...] = (),
+    unroll: int = 1,
+    truncate: float = 0.0,
+    adjoint_memory: int = adjoint.MEMORY,
 ) -> Metrics:
-    """Metrics of one run. With ``remat``, steps are rematerialised in two nested levels
-    (chunks of about sqrt(N) steps), so a gradient stores O(sqrt N) states. With ``truncate``
-    > 0 (s), gradients do not flow through the state across segments of about that length
-    (truncated backpropagation: each segment's cost sees the parameters' effect within the
-    segment only), which bounds the growth of gradients through a chaotic closed loop; values
-    are unchanged."""
+    """Metrics of one run, or of a batch in the batch-minor layout with trailing ``batch`` axes
+    (jaxquad.sim.layout). Its gradient is the discrete
+    adjoint (:mod:`jaxquad.sim.adjoint`): memory bounded by ``adjoint_memory`` bytes of stored
+    carries at any horizon, at a few forward passes. With ``truncate`` > 0 (s), gradients do not
+    flow through the state across segments of that length (truncated backpropagation: each
+    segment's cost sees the parameters' effect within the segment only), which bounds the growth
+    of gradients through a chaotic closed loop; values are unchanged."""
     n = horizon.n_steps
-    carry = _initial_carry(params, horizon)
-    if not remat and truncate <= 0:
-        return _final_sample(params, horizon, _steps(params, horizon, carry, jnp.arange(n), False, unroll))[0]
-    size = _chunk_size(n)
-    ks = jnp.arange(n).reshape(n // size, size)
-    every = max(1, round(truncate / (size * horizon.dt))) if truncate > 0 else 0
+    x, acc, frozen, _ = _initial_carry(params, horizon, batch)
+    forward = partial(_forward, horizon=horizon, unroll=unroll)
+    step = partial(_adjoint_step, horizon=horizon)
+    cut = int(round(truncate / horizon.dt)) if truncate > 0 else 0
+    x, acc, frozen = adjoint.rollout(params, (x, acc, frozen), n, forward, step, cut, adjoint_memory)
+    return _final_sample(params, horizon, (x, acc, frozen, _stage_inputs(params, horizon, jnp.asarray(n))))[0]
 
-    def chunk(c: Carry, row: jax.Array) -> tuple[Carry, None]:
-        if every:
-            cut = (row[0] > 0) & ((row[0] // size) % every == 0)
-            c = (jnp.where(cut, jax.lax.stop_gradient(c[0]), c[0]), *c[1:])
-        return _steps(params, horizon, c, row, remat, unroll), None
 
-    carry = jax.lax.scan(jax.checkpoint(chunk) if remat else chunk, carry, ks)[0]
-    return _final_sample(params, horizon, carry)[0]
+def plain_metrics_rollout(params: Params, horizon: Horizon, batch: tuple[int, ...] = ()) -> Metrics:
+    """:func:`metrics_rollout` with JAX's own reverse mode through the scan (every step's
+    residuals stored: O(N) memory); the reference its adjoint is tested against."""
+    n = horizon.n_steps
+    carry = _initial_carry(params, horizon, batch)[:3]
+    x, acc, frozen = _forward(params, carry, jnp.arange(n), False, horizon=horizon, unroll=1)[0]
+    return _final_sample(params, horizon, (x, acc, frozen, _stage_inputs(params, horizon, jnp.asarray(n))))[0]
 
 
 def _record(
@@ -195,15 +215,15 @@ def _record(
 
 
 def trajectory_rollout(params: Params, horizon: Horizon, save_every: int = 10) -> tuple[Metrics, Trajectory]:
-    """Metrics and the signals every ``save_every`` steps (save_every must divide N)."""
+    """Metrics and the signals every ``save_every`` steps (save_every must divide N) of one run."""
     n = horizon.n_steps
     ks = jnp.arange(n).reshape(n // save_every, save_every)
 
     def chunk(carry: Carry, row: jax.Array):
-        record = _record(params, horizon, row[0], _flat(params).unravel(carry[0]))
-        return _steps(params, horizon, carry, row, False, 1), record
+        record = _record(params, horizon, row[0], _flat(params, ()).unravel(carry[0]))
+        return jax.lax.scan(lambda c, k: (_step(params, horizon, c, k), None), carry, row)[0], record
 
-    carry, records = jax.lax.scan(chunk, _initial_carry(params, horizon), ks)
+    carry, records = jax.lax.scan(chunk, _initial_carry(params, horizon, ()), ks)
     result, final_state = _final_sample(params, horizon, carry)
     last = _record(params, horizon, jnp.asarray(n), final_state)
     joined = jax.tree.map(lambda series, x: jnp.concatenate([series, x[None]]), records, last)

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 
 from jaxquad._pytree import pytree_dataclass, replace
 from jaxquad.model.params import Gains, Params
-from jaxquad.sim import layout
+from jaxquad.sim.compiled import simulate_batch
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon
 
@@ -67,15 +67,14 @@ def batch_metrics(
     params: Params,
     in_axes: Any,
     horizon: Horizon,
-    remat: bool,
     truncate: float = 0.0,
     gains_axis: int | None = None,
 ) -> Metrics:
     """Metrics of a batch of samples (leading axis where ``in_axes`` is 0) flown with ``gains``:
-    shared (unbatched), or with ``gains_axis`` = 0 one gain set per sample on a leading axis;
-    run in the batch-minor layout (jaxquad.sim.layout)."""
+    shared (unbatched), or with ``gains_axis`` = 0 one gain set per sample on a leading axis
+    (``jq.simulate_batch``, whose gradient is the discrete adjoint)."""
     axes = replace(in_axes, gains=jax.tree.map(lambda _: gains_axis, gains))
-    return layout.batch_metrics(replace(params, gains=gains), axes, horizon, remat=remat, truncate=truncate)
+    return simulate_batch(replace(params, gains=gains), axes, horizon, truncate=truncate)
 
 
 def objective(
@@ -85,10 +84,9 @@ def objective(
     weights: Weights,
     horizon: Horizon,
     cvar: float,
-    remat: bool = True,
     truncate: float = 0.0,
 ) -> tuple[jax.Array, Metrics]:
     """(aggregate cost, per-sample metrics) of ``gains`` over the batch ``params``; ``truncate``
     (s) as in :func:`jaxquad.sim.rollout.metrics_rollout`."""
-    m = batch_metrics(gains, params, in_axes, horizon, remat, truncate)
+    m = batch_metrics(gains, params, in_axes, horizon, truncate)
     return aggregate(sample_cost(m, weights), cvar), m

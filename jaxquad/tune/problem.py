@@ -52,11 +52,10 @@ class Problem:
         """``raw`` repeated on a leading axis, one copy per training sample."""
         return {k: jnp.broadcast_to(v, (self.n_samples, *jnp.shape(v))) for k, v in raw.items()}
 
-    def sample_costs(self, copies: Raw, remat: bool = False) -> tuple[jax.Array, Any]:
+    def sample_costs(self, copies: Raw) -> tuple[jax.Array, Any]:
         """(J_i, metrics) of every training sample i flown with its own raw gains ``copies``
-        (leading axis; ``remat`` for a reverse pass)."""
-        return sample_costs(self.space, self.base, self.in_axes, self.weights, self.horizon, copies, self.params,
-                            remat, 0.0)  # fmt: skip
+        (leading axis)."""
+        return sample_costs(self.space, self.base, self.in_axes, self.weights, self.horizon, copies, self.params, 0.0)
 
 
 def reference_gains(sweep: SweepConfig, dtype: str) -> Gains:
@@ -101,8 +100,8 @@ def make_problem(config: TuneConfig) -> Problem:
         values = jax.jit(jax.vmap(partial(_value, **bound, cvar=config.cvar), in_axes=(0, None)))
     else:  # shared gains: the same numbers, summed in the order that produced gains/robust_tuned.toml
         loss = partial(_loss, space, base, in_axes, weights, horizon, config.cvar)
-        value_and_grad = jax.jit(jax.value_and_grad(partial(loss, remat=True, truncate=config.truncate), has_aux=True))
-        values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p, remat=False)[0], in_axes=(0, None)))
+        value_and_grad = jax.jit(jax.value_and_grad(partial(loss, truncate=config.truncate), has_aux=True))
+        values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p)[0], in_axes=(0, None)))
     return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
 
 
@@ -118,10 +117,10 @@ def smoothing_offsets(space: Space, base: Gains, size: int, smoothing: float, dt
     }
 
 
-def sample_costs(space, base, in_axes, weights, horizon, copies: Raw, params: Params, remat: bool, truncate: float):
+def sample_costs(space, base, in_axes, weights, horizon, copies: Raw, params: Params, truncate: float):
     """(J_i, metrics) of every sample i flown with its own raw gains ``copies`` (leading axis)."""
     gains = jax.vmap(space.gains, in_axes=(0, None))(copies, base)
-    m = batch_metrics(gains, params, in_axes, horizon, remat, truncate, gains_axis=0)
+    m = batch_metrics(gains, params, in_axes, horizon, truncate, gains_axis=0)
     return sample_cost(m, weights), m
 
 
@@ -133,7 +132,7 @@ def _perturbed(raw: Raw, offsets: Raw) -> Raw:
 def _value(raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, offsets, cvar) -> jax.Array:
     """The objective of the raw gains (forward only)."""
     copies = _perturbed(raw, offsets)
-    return aggregate(sample_costs(space, base, in_axes, weights, horizon, copies, params, False, 0.0)[0], cvar)
+    return aggregate(sample_costs(space, base, in_axes, weights, horizon, copies, params, 0.0)[0], cvar)
 
 
 def _value_and_grad(
@@ -148,7 +147,7 @@ def _value_and_grad(
     size = layout.batch_size(params, in_axes)
 
     def total(copies: Raw):
-        costs, m = sample_costs(space, base, in_axes, weights, horizon, copies, params, True, truncate)
+        costs, m = sample_costs(space, base, in_axes, weights, horizon, copies, params, truncate)
         return jnp.sum(costs), (costs, m)
 
     per_sample, (costs, m) = jax.grad(total, has_aux=True)(_perturbed(raw, offsets))
@@ -160,5 +159,5 @@ def _value_and_grad(
     return (value, m), {k: jnp.tensordot(weight, g, axes=1) for k, g in per_sample.items()}
 
 
-def _loss(space, base, in_axes, weights, horizon, cvar, raw: Raw, params: Params, remat: bool, truncate: float = 0.0):
-    return objective(space.gains(raw, base), params, in_axes, weights, horizon, cvar, remat, truncate)
+def _loss(space, base, in_axes, weights, horizon, cvar, raw: Raw, params: Params, truncate: float = 0.0):
+    return objective(space.gains(raw, base), params, in_axes, weights, horizon, cvar, truncate)

@@ -58,7 +58,7 @@ def held_out_sets(config: TuneConfig) -> dict[tuple[str, str], SweepConfig]:
 @partial(jax.jit, static_argnames=("horizon", "in_axes_leaves", "treedef"))
 def _metrics(gains: Gains, params, horizon: Horizon, in_axes_leaves, treedef):
     in_axes = jax.tree.unflatten(treedef, in_axes_leaves)
-    return batch_metrics(gains, params, in_axes, horizon, remat=False)
+    return batch_metrics(gains, params, in_axes, horizon)
 
 
 def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: str, progress: bool = True) -> dict:
