@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint reproduce clean
+.PHONY: demo test lint reproduce docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,6 +17,11 @@ demo: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/jaxquad reproduce --out out/reproduce
+
+# API reference from the docstrings (pdoc), HTML in $(API_DIR); any pdoc warning is an error.
+API_DIR ?= docs/api
+docs: $(STAMP)
+	$(BIN)/python -W error -m pdoc --docformat restructuredtext --output-directory $(API_DIR) jaxquad '!jaxquad\._.*'
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

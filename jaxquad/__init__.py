@@ -6,6 +6,9 @@ The core is pure JAX: :func:`make` builds the parameter pytree of a preset and s
 ``Params`` can be batched with ``vmap`` or differentiated with ``grad``.
 """
 
+from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
+from importlib.metadata import version as _version
+
 from jaxquad._pytree import get_path as get_path
 from jaxquad._pytree import leaf_paths as leaf_paths
 from jaxquad._pytree import set_path as set_path
@@ -33,3 +36,8 @@ from jaxquad.sim.rollout import Horizon as Horizon
 from jaxquad.sim.rollout import Trajectory as Trajectory
 from jaxquad.sim.rollout import metrics_rollout as metrics_rollout
 from jaxquad.sim.rollout import trajectory_rollout as trajectory_rollout
+
+try:
+    __version__ = _version("jaxquad")
+except _PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0.0.0+unknown"
