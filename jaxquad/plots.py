@@ -10,10 +10,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 AXES = ("x", "y", "z")
 ANGLES = ("phi", "theta", "psi")
 CHANNELS = AXES + ANGLES
+ACCELERATION_UNITS = ("m/s^2",) * 3 + ("rad/s^2",) * 3  # of the six disturbance channels
+LIMIT_STYLE = {"color": "r", "ls": ":", "lw": 1}
 
 
 def _grid(rows: int, title: str, cols: int = 1, height: float = 2.0) -> tuple[Figure, np.ndarray]:
@@ -27,15 +30,26 @@ def _grid(rows: int, title: str, cols: int = 1, height: float = 2.0) -> tuple[Fi
 
 
 def trajectory_3d(a: dict, title: str) -> Figure:
-    """3-D path against the reference (the paper's Figures 1 and 6)."""
-    fig = plt.figure(figsize=(7, 6))
+    """3-D path against the reference (the paper's Figures 1 and 6), with start and end markers,
+    on equal axis scales."""
+    fig = plt.figure(figsize=(7, 7))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*a["p_d"].T, "k--", lw=1, label="reference")
     ax.plot(*a["p"].T, "C0", lw=1.2, label="quadrotor")
+    for path, face in ((a["p"], None), (a["p_d"], "none")):
+        ax.scatter(*path[0], marker="o", s=40, color="C2", facecolors=face, depthshade=False)
+        ax.scatter(*path[-1], marker="s", s=40, color="C3", facecolors=face, depthshade=False)
+    t = a["t"]
+    ax.scatter([], [], marker="o", color="C2", label=f"start, t = {t[0]:g} s (hollow: reference)")
+    ax.scatter([], [], marker="s", color="C3", label=f"end, t = {t[-1]:g} s (hollow: reference)")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.legend()
+    ax.set_aspect("equal")  # one metre is as long on every axis
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
+    fig.subplots_adjust(bottom=0.14)
+    fig.legend(loc="lower center", ncol=2, fontsize=8)
     ax.set_title(title)
     return fig
 
@@ -57,7 +71,7 @@ def attitude(a: dict, title: str) -> Figure:
     fig, axes = _grid(3, title)
     for i, name in enumerate(ANGLES):
         ax = axes[i, 0]
-        ax.plot(a["t"], np.degrees(a["alpha"][:, i]), color="0.6", lw=0.8, label="commanded (30)")
+        ax.plot(a["t"], np.degrees(a["alpha"][:, i]), color="0.6", lw=0.8, label="commanded by the position loop")
         ax.plot(a["t"], np.degrees(a["xi_d"][:, i]), "k--", lw=1, label="filtered xi_d")
         ax.plot(a["t"], np.degrees(a["eta"][:, i]), "C1", label="actual")
         ax.set_ylabel(f"{name} (deg)")
@@ -65,47 +79,99 @@ def attitude(a: dict, title: str) -> Figure:
     return fig
 
 
+def _limit_lines(ax, low: float, high: float, unit: str) -> None:
+    """The two limits of an input as labelled dotted lines (one legend entry, values written on the lines)."""
+    for value, name in ((low, "min"), (high, "max")):
+        ax.axhline(value, **LIMIT_STYLE, label="input limits" if name == "min" else None)
+        ax.annotate(f"{name} {value:g} {unit}", (1.0, value), xycoords=("axes fraction", "data"), xytext=(3, 0),
+                    textcoords="offset points", va="center", fontsize=7, color="r")  # fmt: skip
+
+
 def inputs(a: dict, title: str) -> Figure:
     """Thrust and torques, applied and requested, with their limits (Figures 4 and 9)."""
     fig, axes = _grid(4, title)
     ax = axes[0, 0]
-    ax.plot(a["t"], np.linalg.norm(a["U_pos"], axis=1), color="0.6", lw=0.8, label="|U_pos| requested")
-    ax.plot(a["t"], a["thrust"], "C0", label="thrust applied")
-    for limit in (a["thrust_min"], a["thrust_max"]):
-        ax.axhline(float(limit), color="r", ls=":", lw=1)
+    ax.plot(a["t"], np.linalg.norm(a["U_pos"], axis=1), color="0.6", lw=0.8, label="requested |U_pos|")
+    ax.plot(a["t"], a["thrust"], "C0", label="applied thrust U1")
+    _limit_lines(ax, float(a["thrust_min"]), float(a["thrust_max"]), "N")
     top = float(a["thrust_max"])
     if np.isfinite(top):
         ax.set_ylim(float(a["thrust_min"]) - 0.1 * top, 1.6 * top)
     ax.set_ylabel("U1 (N)")
-    ax.legend(loc="best")
+    ax.legend(loc="upper right", fontsize=8)
     for i, name in enumerate(ANGLES):
         ax = axes[i + 1, 0]
-        ax.plot(a["t"], a["U_att"][:, i], color="0.6", lw=0.8, label="requested (38)")
+        ax.plot(a["t"], a["U_att"][:, i], color="0.6", lw=0.8, label="requested (before the clip)")
         ax.plot(a["t"], a["u_att"][:, i], "C2", label="applied")
-        ax.axhline(float(a["tau_min"][i]), color="r", ls=":", lw=1)
-        ax.axhline(float(a["tau_max"][i]), color="r", ls=":", lw=1)
+        _limit_lines(ax, float(a["tau_min"][i]), float(a["tau_max"][i]), "N m")
         span = float(a["tau_max"][i] - a["tau_min"][i])
         ax.set_ylim(float(a["tau_min"][i]) - 0.5 * span, float(a["tau_max"][i]) + 0.5 * span)
         ax.set_ylabel(f"U_{name} (N m)")
-    axes[1, 0].legend(loc="best")
+    axes[1, 0].legend(loc="upper right", fontsize=8)
     return fig
 
 
+def observer_target(a: dict) -> np.ndarray:
+    """The lumped disturbance each DO estimates, (N, 6) in m/s^2 and rad/s^2: the signal its
+    error dynamics drive dhat to, dhat_dot = lam (target - dhat).
+
+    With z_dot = -lam (dhat + f + bhat u) and dhat = z + lam x_dot, dhat_dot = lam (x_ddot - f -
+    bhat u - dhat), so the target is x_ddot - f - bhat u with the controller's own estimate bhat
+    (ghat in the position loop). ``d_lumped`` is x_ddot - f - b u with the true gain b (1/m,
+    l/J), hence target = d_lumped + (b - bhat) u: position d_pos + (U1 R e3 - u_pos)/m +
+    (1/m - ghat) u_pos, attitude d_att + the Coriolis mismatch of the nominal inertia +
+    (l/J - bhat) u_att."""
+    position = a["d_lumped"][:, :3] + (a["g_true"] - a["ghat"])[:, None] * a["u_pos"]
+    attitude = a["d_lumped"][:, 3:] + (a["b_true"] - a["bhat"]) * a["u_att"]
+    return np.concatenate([position, attitude], axis=1)
+
+
+def _zoom_start(t: np.ndarray) -> float:
+    """Start of the zoomed window: the last 5 s, or the second half of a shorter run."""
+    return float(t[-1] - min(5.0, 0.5 * (t[-1] - t[0])))
+
+
+def _padded_limits(*series: np.ndarray) -> tuple[float, float]:
+    values = np.concatenate([np.ravel(x) for x in series])
+    values = values[np.isfinite(values)]
+    low, high = (float(values.min()), float(values.max())) if values.size else (-1.0, 1.0)
+    pad = max(0.08 * (high - low), 1e-3 * max(abs(low), abs(high)), 1e-9)
+    return low - pad, high + pad
+
+
 def observer(a: dict, title: str) -> Figure:
-    """DO estimates against the external and the lumped disturbance (Figures 5 and 10)."""
-    fig, axes = _grid(3, title, cols=2)
+    """DO estimates against the external disturbance and the lumped disturbance each DO
+    estimates (Figures 5 and 10): the whole run at its full range, and the last seconds zoomed."""
+    t = a["t"]
     dhat = np.concatenate([a["dhat_pos"], a["dhat_att"]], axis=1)
-    for j, name in enumerate(CHANNELS):
-        ax = axes[j % 3, j // 3]
-        ax.plot(a["t"], a["d_lumped"][:, j], color="0.6", lw=0.8, label="lumped d")
-        ax.plot(a["t"], a["d"][:, j], "k--", lw=1, label="external d")
-        ax.plot(a["t"], dhat[:, j], "C3", lw=1, label="DO estimate")
-        ax.set_ylabel(f"d_{name}")
-        d_range = np.ptp(a["d"][:, j])
-        centre = np.median(a["d"][:, j])
-        half = max(5 * d_range, 2.0, 1.5 * np.max(np.abs(a["d"][:, j] - centre)))
-        ax.set_ylim(centre - half, centre + half)
-    axes[0, 0].legend(loc="best", fontsize=8)
+    target = observer_target(a)
+    start = _zoom_start(t)
+    late = t >= start
+    fig, axes = plt.subplots(6, 2, figsize=(11, 12.5), sharex="col", squeeze=False)
+    fig.suptitle(title)
+    for j, (name, unit) in enumerate(zip(CHANNELS, ACCELERATION_UNITS, strict=True)):
+        for col, keep in enumerate((np.ones_like(late), late)):
+            ax = axes[j, col]
+            ax.plot(t[keep], target[keep, j], color="0.72", lw=2.4, label="lumped disturbance the DO estimates")
+            ax.plot(t[keep], a["d"][keep, j], "k--", lw=1, label="external disturbance d")
+            ax.plot(t[keep], dhat[keep, j], "C3", lw=1, label="DO estimate dhat")
+            ax.set_ylim(*_padded_limits(target[keep, j], a["d"][keep, j], dhat[keep, j]))
+            ax.grid(alpha=0.3)
+        axes[j, 0].set_ylabel(f"d_{name} ({unit})")
+    axes[0, 0].set_title("whole run (full range)", fontsize=9)
+    axes[0, 1].set_title(f"zoom: t >= {start:g} s", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, 0.965))
+    fig.text(
+        0.5, 0.005,
+        "lumped disturbance = what the observer's error dynamics drive dhat to: position d + (U1 R e3 - u)/m "
+        "+ (1/m - ghat) u; attitude d + Coriolis mismatch of the nominal inertia + (l/J - bhat) u "
+        "(docs/model.md, sections 4 and 5)",
+        ha="center", va="bottom", fontsize=7, wrap=True,
+    )  # fmt: skip
+    fig.tight_layout(rect=(0, 0.03, 1, 0.95))
     return fig
 
 
@@ -126,22 +192,53 @@ def estimates(a: dict, title: str) -> Figure:
     return fig
 
 
+def divergence_time(a: dict) -> float | None:
+    """First saved time at which |p - p_d| exceeds the divergence bound (``pos_diverged``, m;
+    10 m when the arrays do not carry it), or None."""
+    error = np.linalg.norm(a["p"] - a["p_d"], axis=1)
+    beyond = np.flatnonzero(~(error <= float(a.get("pos_diverged", 10.0))))
+    return float(a["t"][beyond[0]]) if beyond.size else None
+
+
 def lyapunov(a: dict, m: dict, title: str) -> Figure:
-    """V(t) = V_pos + V_att against the UUB bound for kappa and kappa' (SPEC Section 8)."""
-    fig, ax = plt.subplots(figsize=(8, 4))
+    """V(t) = V_pos + V_att of (27) and (43) against the ultimate bound for kappa and kappa',
+    and the bound's slack V(t) / bound(t). A diverged run is marked, and its check not judged."""
+    fig, (ax, slack) = plt.subplots(
+        2, 1, figsize=(9, 7), sharex=True, gridspec_kw={"height_ratios": (2, 1)}, layout="constrained"
+    )
     t = a["t"]
     V = a["V_pos"] + a["V_att"]
-    ax.semilogy(t, V, "C0", label="V(t)")
-    ax.semilogy(t, a["V_pos"], "C0", lw=0.7, ls=":", label="V_pos")
-    for key, style in (("kappa", "r--"), ("kappa_prime", "m-.")):
+    diverged = bool(m.get("diverged", False))
+    ax.semilogy(t, V, "C0", lw=1.6, label="V = V_pos + V_att")
+    ax.semilogy(t, a["V_pos"], "C1", lw=0.9, label="V_pos, position loop, eq. (27)")
+    ax.semilogy(t, a["V_att"], "C2", lw=0.9, label="V_att, attitude loop, eq. (43)")
+    for key, style, name in (("kappa", "r--", "kappa"), ("kappa_prime", "m-.", "kappa'")):
         kappa, C, V0 = m[key], m["C"], m["V0"]
         bound = V0 * np.exp(-kappa * t) - C / kappa * np.expm1(-kappa * t)
-        holds = m[f"bound_holds_{key}"]
-        ax.semilogy(t, bound, style, lw=1, label=f"bound, {key} = {kappa:.3g} ({'holds' if holds else 'violated'})")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("V")
-    ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
+        if diverged:
+            verdict = "not judged (diverged)"
+        else:
+            verdict = "holds" if m[f"bound_holds_{key}"] else "violated"
+        needed = m.get(f"C_required_{key}")
+        detail = "" if needed is None else f", needs C >= {needed:.3g}"
+        ax.semilogy(t, bound, style, lw=1, label=f"bound, {name} = {kappa:.3g}, C = {C:.3g}{detail}: {verdict}")
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slack.semilogy(t[1:], V[1:] / bound[1:], style, lw=1)
+    slack.axhline(1.0, color="k", lw=0.8)
+    slack.set_ylabel("slack: V(t) / bound(t)\n(below 1: bound holds)")
+    slack.set_xlabel("t (s)")
+    ax.set_ylabel("V (sum of squared SI errors;\nmixed units, no single unit)")
+    if diverged:
+        when = divergence_time(a)
+        if when is not None:
+            for axis in (ax, slack):
+                axis.axvspan(when, t[-1], color="r", alpha=0.08, lw=0)
+        where = "" if when is None else f": |p - p_d| beyond the divergence bound from t = {when:g} s (shaded)"
+        title += f"\nDIVERGED{where}"
+    ax.set_title(title, color="r" if diverged else "k")
+    for axis in (ax, slack):
+        axis.grid(alpha=0.3)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
     return fig
 
 

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 import jaxquad as jq
 from jaxquad import plots
@@ -61,20 +62,27 @@ def method_record(result: Result, replayed: dict, surrogate: str, file: str) -> 
     }
 
 
-def curve_figure(gradient: Result, random: Result, out: Path, title: str) -> None:
-    """Best pos_ultimate found against rollouts used, both methods."""
+def search_figure(gradient: Result, random: Result, title: str) -> Figure:
+    """Best pos_ultimate found against rollouts used, both methods (whole-number rollout ticks)."""
     fig = Figure(figsize=(7, 4))
     ax = fig.subplots()
     for result in (gradient, random):
         per_batch = result.pos_ultimate_history.max(axis=1)
         used = np.arange(1, len(per_batch) + 1) * result.pos_ultimate_history.shape[1]
-        ax.plot(used, np.maximum.accumulate(per_batch), marker=".", label=result.method)
-    ax.set_xlabel("rollouts")
+        ax.plot(used, np.maximum.accumulate(per_batch), marker=".", label=result.method, drawstyle="steps-post")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("rollouts (simulations of one disturbance)")
     ax.set_ylabel("worst pos_ultimate found (m)")
     ax.set_title(title)
     ax.legend()
+    ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "search.png", dpi=110)
+    return fig
+
+
+def curve_figure(gradient: Result, random: Result, out: Path, title: str) -> None:
+    """Write :func:`search_figure` to ``out/search.png``."""
+    search_figure(gradient, random, title).savefig(out / "search.png", dpi=110)
 
 
 def write_report(out: Path, report: dict) -> None:

@@ -42,7 +42,7 @@ def trajectory_arrays(traj: Trajectory, params: Params) -> dict[str, np.ndarray]
         "sigma_pos": o.position.sigma, "sigma_att": o.attitude.sigma,
         "beta1": s.position.beta1, "beta2": s.position.beta2, "beta3": s.attitude.beta3, "beta4": s.attitude.beta4,
         "ghat": s.position.ghat, "bhat": s.attitude.bhat,
-        "V_pos": traj.V_pos, "V_att": traj.V_att,
+        "V_pos": traj.V_pos, "V_att": traj.V_att, "pos_diverged": params.thresholds.pos_diverged,
         "g_true": 1.0 / params.plant.m, "b_true": params.plant.l / params.plant.J,
         "thrust_min": params.limits.thrust_min, "thrust_max": params.limits.thrust_max,
         "tau_min": params.limits.tau_min, "tau_max": params.limits.tau_max, "tilt_max": params.limits.tilt_max,

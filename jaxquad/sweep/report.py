@@ -71,11 +71,97 @@ def _binned(x: np.ndarray, success: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return centres, np.asarray(rates), np.maximum(np.asarray(bars).T, 0.0), labels
 
 
-def success_vs_parameters(data: dict[str, np.ndarray], variants: list[str], columns: list[str]) -> Figure:
-    """One panel per sampled column: the success rate per bin and variant, 95 % Wilson bars."""
+# Names of the leading-axis channels of per-channel paths, by path prefix (first match wins).
+CHANNEL_NAMES = (
+    ("disturbance.", plots.CHANNELS),
+    ("gains.position.", plots.AXES),
+    ("limits.nu_pos", plots.AXES),
+    ("initial.p", plots.AXES),
+    ("initial.v", plots.AXES),
+    ("plant.J", ("Jx", "Jy", "Jz")),
+    ("nominal.J", ("Jx", "Jy", "Jz")),
+    ("gains.attitude.", plots.ANGLES),
+    ("limits.tau_", plots.ANGLES),
+    ("limits.nu_att", plots.ANGLES),
+    ("bounds.bhat_", plots.ANGLES),
+    ("initial.eta", plots.ANGLES),
+    ("initial.omega", plots.ANGLES),
+)
+MODE_WORDS = {"set": "value of", "scale": "factor on the nominal", "shift": "offset from the nominal"}
+# Units of set or shifted values by leaf (a factor is dimensionless); amplitudes by channel.
+UNITS = {
+    "plant.m": "kg", "plant.J": "kg m^2", "plant.l": "m", "plant.g": "m/s^2", "nominal.m": "kg",
+    "nominal.J": "kg m^2", "nominal.l": "m", "step_onset": "s", "step_rise": "s", "sin_omega": "rad/s",
+    "sin_phase": "rad", "pwc_duration": "s", "limits.thrust": "N", "limits.tau": "N m", "limits.tilt_max": "rad",
+    "limits.uz_min": "N", "limits.nu_pos": "N", "limits.nu_att": "N m", "initial.p": "m", "initial.v": "m/s",
+    "initial.eta": "rad", "initial.omega": "rad/s",
+}  # fmt: skip
+AMPLITUDES = ("disturbance.offset", "disturbance.step_amp", "disturbance.sin_amp", "disturbance.pwc_values")
+
+
+def channel_name(path: str, k: int) -> str:
+    """The name of channel k of a per-channel path (``disturbance.*``: x, y, z, phi, theta,
+    psi), or ``[k]`` where the path has no named channels."""
+    names = next((n for prefix, n in CHANNEL_NAMES if path.startswith(prefix)), ())
+    return names[k] if k < len(names) else f"[{k}]"
+
+
+def _paths_text(paths: list[str]) -> str:
+    """Tied paths in short form: several disturbance amplitudes -> "disturbance amplitudes"; three or
+    more under one parent, a.x, a.y, a.z -> a.{x, y, z}."""
+    if len(paths) > 1 and all(p in AMPLITUDES for p in paths):
+        return "disturbance amplitudes"
+    heads = {p.rpartition(".")[0] for p in paths}
+    if len(paths) > 2 and len(heads) == 1 and "" not in heads:
+        return f"{heads.pop()}.{{{', '.join(p.rpartition('.')[2] for p in paths)}}}"
+    return ", ".join(paths)
+
+
+def unit(path: str, k: int | None = None) -> str:
+    """The unit of a value at ``path`` (channel ``k`` for disturbance amplitudes), or "" when unknown."""
+    if path.startswith(AMPLITUDES):
+        return "" if k is None else plots.ACCELERATION_UNITS[k]
+    return next((u for key, u in UNITS.items() if key in path), "")
+
+
+def column_labels(config, columns: list[str]) -> dict[str, tuple[str, str]]:
+    """Per result column of a sweep ``config``: (panel title, x-axis label). Per-channel
+    columns (``name[k]``) are named by their channel, and entries restricted to some scenarios
+    say so in the title."""
+    entries = {e.column: e for e in config.sample if e.path != "scenario"}
+    labels = {}
+    for column in columns:
+        base, bracket, index = column.partition("[")
+        entry = entries.get(base if bracket else column)
+        if entry is None:
+            labels[column] = (column, column)
+            continue
+        only = "" if entry.scenarios is None else f" (scenario {', '.join(entry.scenarios)} only)"
+        what = f"{MODE_WORDS[entry.mode]} {_paths_text(entry.paths)}"
+        k = int(index.rstrip("]")) if bracket and index.rstrip("]").isdigit() else None
+        units = "" if entry.mode == "scale" else unit(entry.paths[0], k)  # a factor has none
+        suffix = f" ({units})" if units else ""
+        if k is not None:
+            name = channel_name(entry.paths[0], k)
+            labels[column] = (f"{base}, channel {name}{only}", f"{what} [{name}]{suffix}")
+        else:
+            labels[column] = (f"{column}{only}", f"{what}{suffix}")
+    return labels
+
+
+def success_vs_parameters(
+    data: dict[str, np.ndarray],
+    variants: list[str],
+    columns: list[str],
+    labels: dict[str, tuple[str, str]] | None = None,
+) -> Figure:
+    """One panel per sampled column: the success rate per bin and variant, 95 % Wilson bars.
+    ``labels`` maps a column to its (panel title, x-axis label) (:func:`column_labels`); a
+    column without one is titled by its name."""
+    labels = labels or {}
     cols = min(4, len(columns))
     rows = math.ceil(len(columns) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.3 * rows), squeeze=False)
     for ax, column in zip(axes.flat, columns, strict=False):
         for j, name in enumerate(variants):
             keep = data["variant"] == name
@@ -83,21 +169,27 @@ def success_vs_parameters(data: dict[str, np.ndarray], variants: list[str], colu
             ok = np.ones(x.shape, bool) if x.dtype.kind in "OUS" else ~np.isnan(x)
             if not ok.any():
                 continue
-            centres, rates, bars, labels = _binned(x[ok], data["success"][keep][ok])
-            shift = (j - (len(variants) - 1) / 2) * (0.08 if labels else 0.0)
-            style = {"ls": "none"} if labels else {"lw": 1}
+            centres, rates, bars, categories = _binned(x[ok], data["success"][keep][ok])
+            shift = (j - (len(variants) - 1) / 2) * (0.08 if categories else 0.0)
+            style = {"ls": "none"} if categories else {"lw": 1}
             ax.errorbar(centres + shift, rates, yerr=bars, marker="o", ms=3, capsize=2, label=name, **style)
-            if labels:
-                ax.set_xticks(np.arange(len(labels)), labels)
-        ax.set_title(column, fontsize=9)
+            if categories:
+                ax.set_xticks(np.arange(len(categories)), categories)
+        title, xlabel = labels.get(column, (column, column))
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel(xlabel, fontsize=8)
         ax.set_ylim(-0.03, 1.03)
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(columns) :]:
         ax.set_visible(False)
-    axes[0, 0].set_ylabel("success rate")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle("success rate against each sampled value (95 % Wilson intervals)")
-    fig.tight_layout()
+    for ax in axes[:, 0]:
+        ax.set_ylabel("success rate")
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    top = 1 - 0.6 / fig.get_figheight()  # room for the title and the legend, in figure fractions
+    fig.suptitle("success rate against each sampled value (95 % Wilson intervals)", y=1 - 0.1 / fig.get_figheight())
+    fig.legend(handles, names, loc="upper center", ncol=len(variants), fontsize=8,
+               bbox_to_anchor=(0.5, 1 - 0.4 / fig.get_figheight()))  # fmt: skip
+    fig.tight_layout(rect=(0, 0, 1, top))
     return fig
 
 
@@ -148,7 +240,7 @@ def write_plots(out: str | Path) -> list[Path]:
     folder.mkdir(exist_ok=True)
     figures = {
         "ecdf_pos_ultimate": ecdf(data, variants, 0.05),
-        "success_vs_parameters": success_vs_parameters(data, variants, sampled),
+        "success_vs_parameters": success_vs_parameters(data, variants, sampled, column_labels(config, sampled)),
     }
     grid = config.grid_entries
     if len(grid) >= 2:

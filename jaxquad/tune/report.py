@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 from jaxquad.model.params import Gains  # noqa: E402
@@ -64,7 +65,8 @@ def _metrics(gains: Gains, params, horizon: Horizon, in_axes_leaves, treedef):
 def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: str, progress: bool = True) -> dict:
     """Per gain set: success rate with its 95 % Wilson interval, mean and p95 of pos_rmse and
     pos_ultimate, mean sat_fraction, diverged count, the failures (:func:`failures`), and per
-    sample pos_ultimate, success and the sampled values (shared by the gain sets)."""
+    sample pos_ultimate, success and the sampled values with their figure labels (shared by
+    the gain sets)."""
     sampler = make_sampler(config, dtype)
     axes = sampler.in_axes
     leaves, treedef = jax.tree.flatten(axes, is_leaf=lambda x: x is None)
@@ -82,6 +84,7 @@ def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: st
             for key in keys:
                 columns[name].setdefault(key, []).append(np.asarray(getattr(m, key)))
     sampled = {k: np.concatenate(v) for k, v in drawn.items() if k != "scenario"}
+    labels = sweep_report.column_labels(config, list(sampled))
     out = {}
     for name, cols in columns.items():
         c = {k: np.concatenate(v) for k, v in cols.items()}
@@ -95,7 +98,7 @@ def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: st
             "sat_fraction_mean": float(np.mean(c["sat_fraction"])),
             "pos_ultimate_values": c["pos_ultimate"].tolist(),
             "failures": failures(c, sampled),
-            "success_values": c["success"].tolist(), "sampled": sampled,
+            "success_values": c["success"].tolist(), "sampled": sampled, "labels": labels,
         }  # fmt: skip
     return out
 
@@ -153,20 +156,29 @@ def failure_line(f: dict) -> str:
     return line
 
 
+def _integer_axis(axis) -> None:
+    """Ticks at whole numbers only (steps, rollouts)."""
+    axis.set_major_locator(MaxNLocator(integer=True))
+
+
 def learning_curve(history: list[dict]) -> Figure:
     """Objective, gradient norm and validation success rate against the step."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     steps = [h["step"] for h in history]
-    axes[0].semilogy(steps, [h["objective"] for h in history], "C0")
+    axes[0].semilogy(steps, [h["objective"] for h in history], "C0", marker=".")
     axes[0].set_ylabel("objective (training batch)")
-    axes[1].semilogy(steps, [h["grad_norm"] for h in history], "C1")
+    axes[1].semilogy(steps, [h["grad_norm"] for h in history], "C1", marker=".")
     axes[1].set_ylabel("gradient norm")
     rows = [h for h in history if "validation_success" in h]
     axes[2].plot(steps, [h["train_success"] for h in history], "C2", label="training batch")
     axes[2].plot([h["step"] for h in rows], [h["validation_success"] for h in rows], "C3o-", label="validation")
     axes[2].set_ylabel("success rate")
+    axes[2].set_ylim(-0.03, 1.03)
     axes[2].set_xlabel("Adam step")
     axes[2].legend()
+    _integer_axis(axes[2].xaxis)
+    for ax in axes:
+        ax.grid(alpha=0.3)
     fig.suptitle("gradient tuning")
     return fig
 
@@ -176,8 +188,9 @@ def objective_vs_rollouts(curves: dict[str, tuple[list[int], list[float]]]) -> F
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for name, (rollouts, best) in curves.items():
         ax.semilogy(rollouts, best, label=name, drawstyle="steps-post")
-    ax.set_xlabel("rollouts (20 s simulations of one sample)")
+    ax.set_xlabel("rollouts (simulations of one training sample over the whole horizon)")
     ax.set_ylabel("best objective on the training batch")
+    _integer_axis(ax.xaxis)
     ax.legend()
     ax.grid(alpha=0.3)
     return fig
@@ -193,7 +206,8 @@ def success_by_parameter(results: dict[str, dict], title: str) -> Figure | None:
     data = {"variant": np.repeat(names, len(results[names[0]]["success_values"])),
             "success": np.concatenate([np.asarray(results[k]["success_values"], bool) for k in names])}  # fmt: skip
     data |= {c: np.tile(x, len(names)) for c, x in sampled.items()}
-    fig = sweep_report.success_vs_parameters(data, names, list(sampled))
+    labels = results[names[0]].get("labels")
+    fig = sweep_report.success_vs_parameters(data, names, list(sampled), labels)
     fig.suptitle(title)
     return fig
 
