@@ -1,6 +1,7 @@
 """The documentation stands alone: the API reference builds from the docstrings without a
 warning (`make docs`), and the Markdown docs link only to files inside the repository."""
 
+import re
 import shutil
 import subprocess
 import sys
@@ -27,3 +28,50 @@ def test_api_reference_builds_without_warnings(tmp_path):
         assert (out / page).stat().st_size > 0, page
     assert not (out / "jaxquad" / "_fastmath.html").exists()  # private modules stay out
     assert "simulate_batch" in (out / "jaxquad.html").read_text()
+
+
+SHIPPED_DOCS = ["README.md", "FINDINGS.md", *sorted(p.relative_to(ROOT).as_posix() for p in ROOT.glob("docs/*.md"))]
+SHIPPED_DOCS += sorted(p.relative_to(ROOT).as_posix() for p in ROOT.glob("benchmarks/*.md"))
+INTERNAL = re.compile(r"\.\./shared|SPEC\.md|SPEC Section|\bissue[ -]?\d", re.IGNORECASE)
+LINK = re.compile(r"\]\(([^)\s]+)\)")
+
+
+def _anchors(path: Path) -> set[str]:
+    """GitHub's heading anchors of a Markdown file."""
+    out = set()
+    for line in path.read_text().splitlines():
+        if line.startswith("#"):
+            text = line.lstrip("#").strip().lower()
+            out.add(re.sub(r"[^\w\- ]", "", text).replace(" ", "-"))
+    return out
+
+
+@pytest.mark.parametrize("name", SHIPPED_DOCS)
+def test_docs_name_no_internal_material_and_every_link_resolves(name):
+    path = ROOT / name
+    text = path.read_text()
+    assert not [m.group(0) for m in INTERNAL.finditer(text)], "internal references left"
+    for target in LINK.findall(text):
+        if target.startswith(("http://", "https://", "mailto:")):
+            continue
+        file, _, anchor = target.partition("#")
+        linked = (path.parent / file).resolve() if file else path
+        assert linked.exists(), f"{name}: broken link {target}"
+        if anchor and linked.suffix == ".md":
+            assert anchor in _anchors(linked), f"{name}: no heading for {target}"
+
+
+def test_model_doc_numbers_its_sections_in_the_agreed_order():
+    # code cites "docs/model.md §N"; the numbers must not move
+    headings = re.findall(r"^## (\d+)\. (.+)$", (ROOT / "docs" / "model.md").read_text(), re.MULTILINE)
+    assert headings == [
+        ("1", "Plant"),
+        ("2", "Reference"),
+        ("3", "Disturbances"),
+        ("4", "Position loop"),
+        ("5", "Attitude loop"),
+        ("6", "Controller parameters and presets"),
+        ("7", "Initial state and integration"),
+        ("8", "Metrics"),
+        ("9", "Files"),
+    ]
