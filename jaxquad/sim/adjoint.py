@@ -22,6 +22,10 @@ Three things keep the reverse step close to the cost of a forward step:
   gradient that does not use it;
 * the frozen flags of the next step are read from the stored carries rather than recomputed.
 
+A frozen sample keeps its state (``x_{k+1} = x_k``, as in the forward pass); its reverse step is
+evaluated at the initial state instead of its last finite one and contributes nothing to the
+parameters, so the infinities of its blow-up cannot reach the gradient (``0 * inf``) of the batch.
+
 ``truncate`` = s > 0 zeroes the state's cotangent every s steps (truncated backpropagation).
 """
 
@@ -43,8 +47,8 @@ MEMORY = 1 << 30  # bytes of stored carries allowed before the forward pass stor
 Carry = tuple[jax.Array, Any, jax.Array]  # (x, accumulator, frozen)
 Forward = Callable[[Any, Carry, jax.Array, bool], tuple[Carry, Any]]
 # (params, carry, ks, store) -> (carry after steps ks, the carry entering each step if store else None)
-Step = Callable[[Any, jax.Array, Any, jax.Array, jax.Array], tuple[jax.Array, Any]]
-# (params, x_k, acc_k, frozen_{k+1}, k) -> (x_{k+1}, acc_{k+1})
+Step = Callable[[Any, jax.Array, Any, jax.Array], tuple[jax.Array, Any]]
+# (params, x_k, acc_k, k) -> (x_{k+1} before freezing, acc_{k+1})
 
 
 @jax.tree_util.register_static
@@ -69,7 +73,8 @@ def rollout(
 ) -> Carry:
     """The carry after ``n`` steps, ``forward(params, carry, jnp.arange(n), False)[0]``, differentiable in
     ``params`` and ``carry`` through the discrete adjoint of ``step`` (which must give the same
-    map as ``forward``); ``truncate`` > 0 cuts the state's cotangent every ``truncate`` steps."""
+    map as ``forward`` for a sample that is not frozen); ``truncate`` > 0 cuts the state's
+    cotangent every ``truncate`` steps."""
     leaves, treedef = jax.tree.flatten(params)
     # JAX may trace fwd and bwd after this call returns: trace them under the caller's rank promotion.
     same_promotion = jax.numpy_rank_promotion(jax.config.jax_numpy_rank_promotion)
@@ -116,6 +121,8 @@ def rollout(
             for i, s in zip(diff, shared, strict=True)
         ]
 
+        x_safe = stored[0][0]  # the initial state: a frozen sample's reverse steps are evaluated there
+
         def one_step(carry_ct, inputs):
             ct_x, ct_acc, g = carry_ct
             x, acc, frozen_next, k = inputs
@@ -124,11 +131,13 @@ def rollout(
                 full = list(flat)
                 for i, v in zip(diff, dp, strict=True):
                     full[i] = v
-                new_x, new_acc = step(rebuild(full), x, dataclasses.replace(acc, **acc_part), frozen_next, k)
-                return new_x, {name: getattr(new_acc, name) for name in names}
+                at = jnp.where(frozen_next, x_safe, x)
+                new_x, new_acc = step(rebuild(full), at, dataclasses.replace(acc, **acc_part), k)
+                return jnp.where(frozen_next, x, new_x), {name: getattr(new_acc, name) for name in names}
 
             _, vjp = jax.vjp(f, copies, x, {name: getattr(acc, name) for name in names})
             dg, ct_x, ct_acc = vjp((ct_x, ct_acc))
+            dg = [jnp.where(frozen_next, jnp.zeros_like(d), d) for d in dg]
             if truncate > 0:
                 ct_x = jnp.where((k > 0) & (k % truncate == 0), jnp.zeros_like(ct_x), ct_x)
             return (ct_x, ct_acc, [a + b for a, b in zip(g, dg, strict=True)]), None

@@ -34,7 +34,7 @@ from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
 
 DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (SPEC Section 7)
-BLOCK = 1024  # samples per device and block: the rows of one step stay in a 1 MiB L2 (RESULTS.md)
+BLOCK = 256  # samples per device and block: the rows of one step stay in the L2 cache (RESULTS.md)
 LANES = 16  # blocks are multiples of this (the widest float32 vector), so no sample runs in a loop tail
 
 _metrics = jax.jit(metrics_rollout, static_argnames=("horizon", "batch", "unroll", "truncate", "adjoint_memory"))

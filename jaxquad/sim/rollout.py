@@ -147,12 +147,11 @@ def _forward(
 
 
 def _adjoint_step(
-    params: Params, x: jax.Array, acc: Accumulator, frozen_next: jax.Array, k: jax.Array, *, horizon: Horizon
+    params: Params, x: jax.Array, acc: Accumulator, k: jax.Array, *, horizon: Horizon
 ) -> tuple[jax.Array, Accumulator]:
-    """:func:`_step` as the adjoint differentiates it: the stage inputs computed from k, and the
-    next frozen flags given (they have no derivative)."""
-    new, acc = _advance(params, horizon, x, acc, _stage_inputs(params, horizon, k), k)
-    return jnp.where(frozen_next, x, new), acc
+    """:func:`_step` as the adjoint differentiates it: the stage inputs computed from k, and no
+    freezing (the adjoint applies the stored frozen flags)."""
+    return _advance(params, horizon, x, acc, _stage_inputs(params, horizon, k), k)
 
 
 def _final_sample(params: Params, horizon: Horizon, carry: Carry) -> tuple[Metrics, State]:
