@@ -7,8 +7,8 @@ and disturbance step amplitudes sampled per run, ``_common.monte_carlo_batch``),
 fixed-step RK4 at dt = 1 ms over the same horizon:
 
 * fast path (float32, float64): ``jq.simulate_batch`` (batch-minor, split over the cores);
-* naive vmap (float32, float64): ``jax.vmap`` of the straightforward closed loop
-  (benchmarks/straightforward.py);
+* naive vmap (float32, float64): ``jax.vmap`` of the reference rollout
+  (``jq.simulate_batch(..., backend="reference")``, jaxquad/sim/reference_rollout.py);
 * NumPy, vectorised over the batch (float64): benchmarks/numpy_spec.py;
 * diffrax (float64): ``diffrax.diffeqsolve`` with classical RK4 (its Butcher tableau in
   ``diffrax.AbstractERK``: diffrax ships no RK4) and a constant step on the
@@ -153,7 +153,6 @@ def main() -> None:
     _common.start(args)
 
     import numpy as np
-    import straightforward
 
     import jaxquad as jq
 
@@ -169,7 +168,7 @@ def main() -> None:
     entries = []  # (name, dtype, compile (s) or None, run (s), sample-steps/s, pos_rmse or None)
     for name, fn in (
         ("fast path (jq.simulate_batch)", jq.simulate_batch),
-        ("naive vmap", straightforward.simulate_batch),
+        ("naive vmap", lambda p, a, h: jq.simulate_batch(p, a, h, backend="reference")),
     ):
         for dtype in ("float32", "float64"):
             params, axes = batches[dtype]

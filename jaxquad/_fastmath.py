@@ -16,8 +16,24 @@ polynomials.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import jax
 import jax.numpy as jnp
+
+_exact = False  # set by exact(): jnp's functions, no barriers (the reference rollout's formulas)
+
+
+@contextlib.contextmanager
+def exact() -> Iterator[None]:
+    """Within this context (at trace time), sincos/cos/arctan are ``jnp``'s functions unchanged."""
+    global _exact
+    previous, _exact = _exact, True
+    try:
+        yield
+    finally:
+        _exact = previous
 
 _TWO_OVER_PI = 0.63661977236758134
 # pi/2 in three parts, each product n * part exact for the |n| this model meets (Cody-Waite).
@@ -104,14 +120,18 @@ def arctan_value(x: jax.Array) -> jax.Array:
 
 def sincos(x: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(sin x, cos x), computed once."""
+    if _exact:
+        return jnp.sin(x), jnp.cos(x)
     return jax.lax.optimization_barrier(_sincos_f32(x) if _is_single(x) else (jnp.sin(x), jnp.cos(x)))
 
 
 def cos(x: jax.Array) -> jax.Array:
     """cos x, computed once."""
+    if _exact:
+        return jnp.cos(x)
     return jax.lax.optimization_barrier(_sincos_f32(x)[1] if _is_single(x) else jnp.cos(x))
 
 
 def arctan(x: jax.Array) -> jax.Array:
     """arctan x (rad, in (-pi/2, pi/2)), computed once."""
-    return jax.lax.optimization_barrier(arctan_value(x))
+    return jnp.arctan(x) if _exact else jax.lax.optimization_barrier(arctan_value(x))

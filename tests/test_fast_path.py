@@ -1,9 +1,8 @@
-"""The fast path (``jq.simulate_batch``: flat state, stage inputs carried, batch-minor layout,
-split over devices) gives the float64 metrics of the straightforward closed loop
-(benchmarks/straightforward.py: ``jax.vmap`` of an RK4 scan on the ``State`` pytree) to 1e-12."""
-
-import sys
-from pathlib import Path
+"""The fast path (``jq.simulate_batch``: flat state, stage inputs shared by the batch, batch-minor
+layout, polynomial sin/cos/arctan, blocks over devices) gives the metrics of the reference rollout
+(``backend="reference"``: ``jax.vmap`` of an RK4 scan on the ``State`` pytree with ``jnp``'s
+functions), over the full 20 s in both dtypes and both scenarios; and the polynomial functions
+are held to ``jnp``'s over their whole input range."""
 
 import jax
 import jax.numpy as jnp
@@ -11,38 +10,130 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
+from jaxquad import _fastmath
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import straightforward  # noqa: E402
-
-HORIZON = jq.Horizon(0.3, 1e-3)
+SHORT = jq.Horizon(0.3, 1e-3)
+FULL = jq.Horizon(20.0, 1e-3)
 
 
-def _batch(scenario: str):
-    """Eight runs: sampled mass, inertia and disturbance offsets and steps, one under the paper
-    preset, and one with a blow-up bound its states cross (so it is frozen within the run)."""
+def _batch(dtype: str, short: bool):
+    """Four runs of each scenario with sampled mass, inertia (+-20 %) and disturbance amplitudes
+    (x [0.5, 1]); A and B have the same pytree structure, so they share one batch. With ``short``
+    the steps come inside 0.3 s, one run uses the paper preset and one a blow-up bound its states
+    cross (so it is frozen within the run)."""
     rng = np.random.default_rng(1)
-    base = jq.make("default", scenario)
     samples = []
     for i in range(8):
-        p = jq.make("paper", scenario) if i == 6 else base
-        p = jq.set_path(p, "plant.m", jnp.asarray(2.0 * rng.uniform(0.8, 1.2)))
-        p = jq.set_path(p, "plant.J", p.plant.J * jnp.asarray(rng.uniform(0.8, 1.2, 3)))
-        p = jq.set_path(p, "disturbance.offset", jnp.asarray(rng.uniform(-2.0, 2.0, 6)))
-        p = jq.set_path(p, "disturbance.step_onset", p.disturbance.step_onset * 0.1)  # steps inside 0.3 s
-        if i == 7:
-            p = jq.set_path(p, "thresholds.blowup", jnp.asarray(14.0))
+        scenario = "AB"[i % 2]
+        p = jq.make("paper" if short and i == 6 else "default", scenario, dtype)
+        p = jq.set_path(p, "plant.m", p.plant.m * rng.uniform(0.8, 1.2))
+        p = jq.set_path(p, "plant.J", p.plant.J * jnp.asarray(rng.uniform(0.8, 1.2, 3), dtype))
+        factor = jnp.asarray(rng.uniform(0.5, 1.0, (6, 1)), dtype)
+        p = jq.set_path(p, "disturbance.step_amp", p.disturbance.step_amp * factor)
+        p = jq.set_path(p, "disturbance.sin_amp", p.disturbance.sin_amp * factor)
+        if short:
+            p = jq.set_path(p, "disturbance.step_onset", p.disturbance.step_onset * 0.05)
+            if i == 7:
+                p = jq.set_path(p, "thresholds.blowup", jnp.asarray(14.0, dtype))
         samples.append(p)
     return jq.stack(samples)
 
 
-@pytest.mark.parametrize("scenario", jq.SCENARIOS)
-def test_fast_path_equals_straightforward_float64(scenario):
-    params, axes = _batch(scenario)
-    fast = jq.simulate_batch(params, axes, HORIZON)
-    slow = straightforward.simulate_batch(params, axes, HORIZON)
-    assert bool(fast.blowup[7]) and not bool(jnp.any(fast.blowup[:7]))  # the frozen sample is exercised
-    for name, a, b in zip(fast.__dataclass_fields__, jax.tree.leaves(fast), jax.tree.leaves(slow), strict=True):
-        assert a.shape == b.shape, name
-        assert a.dtype == b.dtype == (jnp.bool_ if a.dtype == jnp.bool_ else jnp.float64), name
+def _both(dtype: str, horizon: jq.Horizon, short: bool):
+    params, axes = _batch(dtype, short)
+    return jq.simulate_batch(params, axes, horizon), jq.simulate_batch(params, axes, horizon, backend="reference")
+
+
+def test_fast_path_equals_reference_float64_with_paper_preset_and_a_frozen_run():
+    fast, ref = _both("float64", SHORT, short=True)
+    assert bool(fast.blowup[7]) and not bool(jnp.any(fast.blowup[:7]))  # the frozen run is exercised
+    for name, a, b in zip(fast.__dataclass_fields__, jax.tree.leaves(fast), jax.tree.leaves(ref), strict=True):
+        assert a.shape == b.shape and a.dtype == b.dtype, name
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0.0, err_msg=name)
+
+
+def test_fast_path_equals_reference_float64_over_20_s():
+    """Both use jnp's sin and cos; the fast path's arctan (Cephes) is within 2 ulp of jnp's, and its
+    sums run in another order. Over 20 s, including runs in the tilt-cap limit cycle, the metrics
+    agree to 1.3e-9 relative here (2e-10 on another 16-run batch); 1e-8 leaves a margin of 8."""
+    fast, ref = _both("float64", FULL, short=False)
+    assert 0 < int(jnp.sum(ref.success)) < 8  # settled runs and limit cycles are both exercised
+    for name, a, b in zip(fast.__dataclass_fields__, jax.tree.leaves(fast), jax.tree.leaves(ref), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8, atol=1e-12, err_msg=name)
+
+
+# float32 over 20 s: the polynomials differ from the library functions by up to 1.2e-7, and a run
+# in the tilt-cap limit cycle amplifies any difference, so the bounds are stated against what the
+# metrics are used for (the 5 cm / 0.05 rad success bounds, rates and shares), not as ulps:
+F32_ABS = {  # metric: largest |fast - reference| allowed [largest measured, here / on another 16-run batch]
+    "pos_ultimate": 2e-3,  # m  [4.6e-5 / 4.9e-4]
+    "pos_ultimate_smooth": 2e-3,  # m  [3.5e-5 / 3.5e-4]
+    "pos_rmse_late": 1e-3,  # m  [2.3e-5 / 1.2e-4]
+    "yaw_ultimate": 1e-5,  # rad  [5.4e-7 / 1.3e-6]
+    "sat_fraction": 5e-3,  # share of the 20 001 samples, each limit's too  [2.5e-4 / 1e-3]
+}
+F32_REL = 1e-3  # every other float metric, relative [2.9e-4 / 6.3e-4, du_att_rms]
+
+
+def test_fast_path_equals_reference_float32_over_20_s():
+    fast, ref = _both("float32", FULL, short=False)
+    np.testing.assert_array_equal(fast.success, ref.success)
+    np.testing.assert_array_equal(fast.diverged, ref.diverged)
+    for name in fast.__dataclass_fields__:
+        a, b = (np.asarray(getattr(m, name), np.float64) for m in (fast, ref))
+        if getattr(fast, name).dtype == jnp.bool_ or name.startswith("bound_holds"):
+            continue
+        if name in F32_ABS:
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=F32_ABS[name], err_msg=name)
+        elif name.endswith("sat_fraction"):
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=F32_ABS["sat_fraction"], err_msg=name)
+        else:
+            np.testing.assert_allclose(a, b, rtol=F32_REL, atol=1e-6, err_msg=name)
+
+
+@pytest.mark.parametrize("scale", [1.0, 30.0, 1e4])
+def test_float32_sincos_within_2e7_of_the_exact_values(scale):
+    """|x| <= 1e4 covers every angle the closed loop meets (yaw is not wrapped, 20 s at most)."""
+    x = np.linspace(-scale, scale, 400_001)
+    s, c = jax.jit(_fastmath.sincos)(jnp.asarray(x, jnp.float32))
+    x32 = np.asarray(jnp.asarray(x, jnp.float32), np.float64)  # the float32 argument, exactly
+    assert np.max(np.abs(np.asarray(s, np.float64) - np.sin(x32))) <= 2e-7
+    assert np.max(np.abs(np.asarray(c, np.float64) - np.cos(x32))) <= 2e-7
+    np.testing.assert_array_equal(jax.jit(_fastmath.cos)(jnp.asarray(x, jnp.float32)), c)
+
+
+def test_float32_arctan_within_2e7_of_the_exact_values_on_the_whole_line():
+    x = np.concatenate([np.linspace(-10, 10, 400_001), np.geomspace(1e-30, 1e30, 20_001)])
+    x = np.concatenate([x, -x, [0.0, np.inf, -np.inf]])
+    x32 = jnp.asarray(x, jnp.float32)
+    y = np.asarray(jax.jit(_fastmath.arctan)(x32), np.float64)
+    assert np.max(np.abs(y - np.arctan(np.asarray(x32, np.float64)))) <= 2e-7
+
+
+def test_float64_arctan_within_2_ulp_of_numpy():
+    x = np.concatenate([np.linspace(-50, 50, 200_001), np.geomspace(1e-300, 1e300, 20_001)])
+    x = np.concatenate([x, -x, [0.0, np.inf, -np.inf]])
+    y = np.asarray(jax.jit(_fastmath.arctan)(jnp.asarray(x)))
+    ref = np.arctan(x)
+    assert np.all(np.abs(y - ref) <= 2 * np.spacing(np.abs(ref)))
+
+
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_derivatives_are_the_exact_functions_derivatives(dtype):
+    x = jnp.asarray(np.linspace(-7, 7, 1001), dtype)
+    ds = jax.vmap(jax.grad(lambda v: _fastmath.sincos(v)[0]))(x)
+    dc = jax.vmap(jax.grad(lambda v: _fastmath.sincos(v)[1]))(x)
+    da = jax.vmap(jax.grad(_fastmath.arctan))(x)
+    tol = 3e-7 if dtype == "float32" else 1e-15
+    np.testing.assert_allclose(ds, np.cos(np.asarray(x, np.float64)), atol=tol)
+    np.testing.assert_allclose(dc, -np.sin(np.asarray(x, np.float64)), atol=tol)
+    np.testing.assert_allclose(da, 1 / (1 + np.asarray(x, np.float64) ** 2), rtol=tol)
+
+
+def test_exact_context_uses_the_library_functions():
+    x = jnp.asarray(np.linspace(-3, 3, 101), jnp.float32)
+    with _fastmath.exact():
+        s, _ = _fastmath.sincos(x)
+        a = _fastmath.arctan(x)
+    np.testing.assert_array_equal(s, jnp.sin(x))
+    np.testing.assert_array_equal(a, jnp.arctan(x))

@@ -29,7 +29,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from jaxquad.model.params import Params
 from jaxquad.model.validation import check_horizon, check_params
-from jaxquad.sim import adjoint, layout
+from jaxquad.sim import adjoint, layout, reference_rollout
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
 
@@ -55,15 +55,28 @@ def simulate_metrics(params: Params, horizon: Horizon = DEFAULT_HORIZON) -> Metr
 
 
 def simulate_batch(
-    params: Params, in_axes: Any, horizon: Horizon = DEFAULT_HORIZON, *, truncate: float = 0.0, unroll: int = 1
+    params: Params,
+    in_axes: Any,
+    horizon: Horizon = DEFAULT_HORIZON,
+    *,
+    truncate: float = 0.0,
+    unroll: int = 1,
+    backend: str = "fast",
 ) -> Metrics:
     """Metrics of a batch, with a leading batch axis: ``in_axes`` mirrors ``params`` (the batch
-    axis of a batched leaf, None for a shared one), as for ``jax.vmap``. Differentiable in every
-    leaf (batched or shared) by the discrete adjoint; ``truncate`` (s) as in
-    :func:`jaxquad.sim.rollout.metrics_rollout`."""
+    axis of a batched leaf, None for a shared one), as for ``jax.vmap``. ``backend="fast"``
+    differentiates in every leaf (batched or shared) by the discrete adjoint, ``truncate`` (s) as
+    in :func:`jaxquad.sim.rollout.metrics_rollout`; ``backend="reference"`` is the readable
+    definition it is tested against (:mod:`jaxquad.sim.reference_rollout`, ``jax.vmap``)."""
     check_params(params)
     if unroll < 1:
         raise ValueError(f"unroll = {unroll!r}: must be a positive integer")
+    if backend == "reference":
+        if truncate or unroll != 1:
+            raise ValueError("backend='reference' takes neither truncate nor unroll")
+        return reference_rollout.simulate_batch(params, in_axes, horizon)
+    if backend != "fast":
+        raise ValueError(f"backend = {backend!r}: must be 'fast' or 'reference'")
     return _batch(params, tuple(layout.axes_leaves(in_axes)), horizon, truncate, unroll)
 
 
