@@ -3,6 +3,7 @@ point, the discrete adjoint against JAX's own reverse mode through the scan (eve
 stored, and checkpointed segments), and free of NaN where limits act."""
 
 from functools import partial
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -108,3 +109,99 @@ def test_no_nan_in_gradients_where_the_horizontal_command_is_zero():
     _, out = jq.derivative(jnp.asarray(0.0), jq.init(p), p)
     assert float(jnp.sum(out.position.U[:2] ** 2)) == 0.0
     assert _all_finite(_long_grad(p)) == []
+
+
+def _mixed_batch(dtype: str = "float64"):
+    """Two runs of each scenario (same pytree structure) with their own mass, inertia and
+    disturbance amplitudes; the gains are shared."""
+    rng = np.random.default_rng(2)
+    samples = []
+    for i in range(4):
+        p = jq.make("default", "AB"[i % 2], dtype)
+        p = jq.set_path(p, "plant.m", p.plant.m * rng.uniform(0.8, 1.2))
+        p = jq.set_path(p, "plant.J", p.plant.J * jnp.asarray(rng.uniform(0.8, 1.2, 3), dtype))
+        p = jq.set_path(p, "disturbance.step_amp", p.disturbance.step_amp * jnp.asarray(rng.uniform(0.5, 1.0), dtype))
+        samples.append(jq.set_path(p, "disturbance.step_onset", p.disturbance.step_onset * 0.1))
+    return jq.stack(samples)
+
+
+def _batch_cost(params, axes, horizon, fast: bool):
+    """The mean tuning-style cost of a batch, through jq.simulate_batch (the adjoint) or through the
+    plain scan with JAX's reverse mode (``fast=False``)."""
+    from jaxquad.sim import layout
+
+    if fast:
+        m = jq.simulate_batch(params, axes, horizon)
+    else:
+        size = layout.batch_size(params, axes)
+        with jax.numpy_rank_promotion("allow"):
+            minor = layout.to_batch_minor(params, axes)
+            m = layout.metrics_to_batch_major(rollout.plain_metrics_rollout(minor, horizon, (size,)), size)
+    return jnp.mean(m.pos_rmse**2 + m.pos_ultimate_smooth + 1e-3 * m.pos_max + m.du_att_rms**2)
+
+
+def test_batch_gradient_equals_reverse_mode_for_shared_and_per_sample_leaves():
+    """d/d(every leaf): the shared gains and reference, the per-sample mass, inertia and
+    disturbance amplitudes, in float64 over 1 s of both scenarios."""
+    params, axes = _mixed_batch()
+    horizon = jq.Horizon(1.0, 1e-3)
+    fast = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=horizon, fast=True)))(params)
+    plain = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=horizon, fast=False)))(params)
+    assert float(jnp.abs(fast.plant.J).sum()) > 0 and float(jnp.abs(fast.gains.attitude.c).sum()) > 0
+    for path, a, b in zip(jq.leaf_paths(params), jax.tree.leaves(fast), jax.tree.leaves(plain), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * max(1.0, float(np.max(np.abs(b), initial=0))),
+                                   err_msg=path)  # fmt: skip
+
+
+def test_a_diverged_run_leaves_the_batch_gradient_finite_and_unchanged():
+    """A run whose state overflows in its first step is frozen; the gradient of the batch holding
+    it is finite and equals that of the same batch with a benign run in its place, left out of
+    the cost (the frozen run contributes nothing)."""
+    params, axes = _mixed_batch()
+    horizon = jq.Horizon(0.2, 1e-3)
+    axes = jq.set_path(axes, "disturbance.offset", 0)
+    others = np.asarray([0, 1, 3])
+
+    def total(gains, offsets):
+        p = jq.set_path(jq.set_path(params, "gains", gains), "disturbance.offset", offsets)
+        m = jq.simulate_batch(p, axes, horizon)
+        return jnp.sum((m.pos_rmse**2 + m.pos_ultimate_smooth)[others]), m
+
+    grad = jax.jit(jax.grad(total, has_aux=True))
+    offsets = np.zeros((4, 6))
+    g_benign, m_benign = grad(params.gains, jnp.asarray(offsets))
+    offsets[2] = 1e200  # run 2's accelerations overflow within its first step (inf, then NaN as 0 * inf)
+    g, m = grad(params.gains, jnp.asarray(offsets))
+    assert np.asarray(m.blowup).tolist() == [False, False, True, False] and not bool(jnp.any(m_benign.blowup))
+    assert _all_finite(g) == []
+    for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(g_benign), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
+def test_gradient_on_two_devices_equals_one_device(tmp_path):
+    """shard_map over two CPU devices (a subprocess, since the device count is fixed at start-up)
+    gives the one-device gradient: each device's share of the shared gains' cotangent is summed
+    once, at the end."""
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "two.py"
+    script.write_text(
+        "import sys, jax, numpy as np\n"
+        "jax.config.update('jax_enable_x64', True)\n"
+        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "import test_gradients as t, jaxquad as jq\n"
+        "from functools import partial\n"
+        "params, axes = t._mixed_batch()\n"
+        "g = jax.jit(jax.grad(partial(t._batch_cost, axes=axes, horizon=jq.Horizon(0.3, 1e-3), fast=True)))(params)\n"
+        f"np.save({str(tmp_path / 'g.npy')!r}, np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)]))\n"
+        "print(len(jax.devices()))\n"
+    )
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "2"
+    params, axes = _mixed_batch()
+    g = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=jq.Horizon(0.3, 1e-3), fast=True)))(params)
+    one = np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)])
+    np.testing.assert_allclose(np.load(tmp_path / "g.npy"), one, rtol=1e-12, atol=1e-15)
