@@ -8,8 +8,8 @@ precision coefficients: |error| <= 1.2e-7 for |x| < 1e4, the accuracy of the lib
 which vectorise like any other arithmetic. float64 uses ``jnp.sin``/``jnp.cos`` and, for arctan,
 the Cephes double-precision rational approximation (within 2 ulp of ``jnp.arctan``): XLA picks
 its float64 arctan by the shape of the array, so ``jnp.arctan`` of one sample differs in the last
-bit between batch sizes, where arithmetic alone does not. An optimisation barrier materialises
-each result, so every sin/cos/arctan is computed once, whatever number of consumers it has.
+bit between batch sizes, where arithmetic alone does not. Each float32 result is stored and
+computed once, whatever number of consumers it has (:func:`_once`).
 Derivatives are defined directly (cos for sin, 1/(1 + x^2) for arctan), not through the
 polynomials.
 """
@@ -118,20 +118,34 @@ def arctan_value(x: jax.Array) -> jax.Array:
     return _arctan_f32(x) if _is_single(x) else _arctan_f64(x)
 
 
+def _once(x: jax.Array, *values: jax.Array) -> tuple[jax.Array, ...]:
+    """``values`` (functions of x), stored once rather than recomputed by each consumer.
+
+    XLA's CPU fusion copies an elementwise producer made of cheap operations (these polynomials)
+    into every fusion that consumes it, and drops optimisation barriers before fusing, so a sin
+    used by three rows of R(eta) e3 would be evaluated three times per element. A division is
+    an expensive operation to XLA, which it never duplicates: dividing by 1 (exactly, unless x is
+    NaN, so no constant XLA could fold) makes each value a stored result, computed once."""
+    one = jnp.where(jnp.isnan(x), 2.0, 1.0).astype(x.dtype)
+    return tuple(v / one for v in values)
+
+
 def sincos(x: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(sin x, cos x), computed once."""
     if _exact:
         return jnp.sin(x), jnp.cos(x)
-    return jax.lax.optimization_barrier(_sincos_f32(x) if _is_single(x) else (jnp.sin(x), jnp.cos(x)))
+    if _is_single(x):
+        return _once(x, *_sincos_f32(x))
+    return jax.lax.optimization_barrier((jnp.sin(x), jnp.cos(x)))
 
 
 def cos(x: jax.Array) -> jax.Array:
     """cos x, computed once."""
-    if _exact:
-        return jnp.cos(x)
-    return jax.lax.optimization_barrier(_sincos_f32(x)[1] if _is_single(x) else jnp.cos(x))
+    return sincos(x)[1]
 
 
 def arctan(x: jax.Array) -> jax.Array:
     """arctan x (rad, in (-pi/2, pi/2)), computed once."""
-    return jnp.arctan(x) if _exact else jax.lax.optimization_barrier(arctan_value(x))
+    if _exact:
+        return jnp.arctan(x)
+    return jax.lax.optimization_barrier(arctan_value(x))

@@ -62,33 +62,23 @@ def test_fast_path_equals_reference_float64_over_20_s():
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8, atol=1e-12, err_msg=name)
 
 
-# float32 over 20 s: the polynomials differ from the library functions by up to 1.2e-7, and a run
-# in the tilt-cap limit cycle amplifies any difference, so the bounds are stated against what the
-# metrics are used for (the 5 cm / 0.05 rad success bounds, rates and shares), not as ulps:
-F32_ABS = {  # metric: largest |fast - reference| allowed [largest measured, here / on another 16-run batch]
-    "pos_ultimate": 2e-3,  # m  [4.6e-5 / 4.9e-4]
-    "pos_ultimate_smooth": 2e-3,  # m  [3.5e-5 / 3.5e-4]
-    "pos_rmse_late": 1e-3,  # m  [2.3e-5 / 1.2e-4]
-    "yaw_ultimate": 1e-5,  # rad  [5.4e-7 / 1.3e-6]
-    "sat_fraction": 5e-3,  # share of the 20 001 samples, each limit's too  [2.5e-4 / 1e-3]
-}
-F32_REL = 1e-3  # every other float metric, relative [2.9e-4 / 6.3e-4, du_att_rms]
-
-
-def test_fast_path_equals_reference_float32_over_20_s():
+def test_fast_path_float32_differs_from_the_reference_no_more_than_float32_itself():
+    """float32 over 20 s: the polynomials differ from the library functions by up to 1.2e-7, XLA
+    contracts products into FMAs differently for the two programs, and a run in the tilt-cap
+    limit cycle amplifies any rounding, so the right yardstick is float32's own error: for every
+    metric, the largest |fast - reference| over the batch is at most 4 times the largest
+    |reference in float32 - reference in float64| (measured: at most 1.7 times; 1.2 for
+    pos_ultimate, whose 2e-4 m is 0.5 % of the 5 cm success bound)."""
     fast, ref = _both("float32", FULL, short=False)
+    params64, axes64 = _batch("float64", short=False)
+    ref64 = jq.simulate_batch(params64, axes64, FULL, backend="reference")
     np.testing.assert_array_equal(fast.success, ref.success)
     np.testing.assert_array_equal(fast.diverged, ref.diverged)
     for name in fast.__dataclass_fields__:
-        a, b = (np.asarray(getattr(m, name), np.float64) for m in (fast, ref))
-        if getattr(fast, name).dtype == jnp.bool_ or name.startswith("bound_holds"):
+        if getattr(fast, name).dtype == jnp.bool_:
             continue
-        if name in F32_ABS:
-            np.testing.assert_allclose(a, b, rtol=0.0, atol=F32_ABS[name], err_msg=name)
-        elif name.endswith("sat_fraction"):
-            np.testing.assert_allclose(a, b, rtol=0.0, atol=F32_ABS["sat_fraction"], err_msg=name)
-        else:
-            np.testing.assert_allclose(a, b, rtol=F32_REL, atol=1e-6, err_msg=name)
+        a, b, c = (np.asarray(getattr(m, name), np.float64) for m in (fast, ref, ref64))
+        assert np.max(np.abs(a - b)) <= 4 * np.max(np.abs(b - c)) + 1e-7 * np.max(np.abs(c)), name
 
 
 @pytest.mark.parametrize("scale", [1.0, 30.0, 1e4])
