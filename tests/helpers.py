@@ -6,7 +6,9 @@ import jax.numpy as jnp
 
 import jaxquad as jq
 from jaxquad._pytree import replace
+from jaxquad.model import disturbance
 from jaxquad.model.adaptive_law import EstimateBounds
+from jaxquad.model.params import Nominal
 
 
 def smooth_params(dtype: str = "float64") -> jq.Params:
@@ -37,10 +39,10 @@ def hover_params(d: list[float] | None = None, adapt: float = 0.0) -> jq.Params:
     zeros3, zeros32 = jnp.zeros(3, f64), jnp.zeros((3, 2), f64)
     target = jnp.asarray([0.0, 0.0, 1.0], f64)
     ref = jq.SinusoidReference(target, zeros3, zeros32, zeros32, zeros32, jnp.zeros((), f64))
-    nominal = jq.params.Nominal(m=p.plant.m, J=p.plant.J, l=p.plant.l)
+    nominal = Nominal(m=p.plant.m, J=p.plant.J, l=p.plant.l)
     g0, b0 = 1.0 / nominal.m, nominal.l / nominal.J
     bounds = EstimateBounds(ghat_min=0.5 * g0, ghat_max=2.0 * g0, bhat_min=0.5 * b0, bhat_max=2.0 * b0)
-    dist = jq.disturbance.make(offset=[0.0] * 6 if d is None else d)
+    dist = disturbance.make(offset=[0.0] * 6 if d is None else d)
     return replace(
         p, reference=ref, nominal=nominal, bounds=bounds, disturbance=dist,
         initial=replace(p.initial, p=target), switches=replace(p.switches, adapt=jnp.asarray(adapt, f64)),

@@ -85,7 +85,7 @@ def test_new_values_of_mass_gains_and_amplitudes_do_not_retrace():
     batched, axes = jq.stack(_variants())
     jq.simulate_batch(batched, axes, SHORT)
     size = compiled._batch._cache_size()
-    scaled = jq.params.Params(
+    scaled = jq.Params(
         **{
             **vars(batched),
             **{k: jax.tree.map(lambda x: 1.01 * x, getattr(batched, k)) for k in ("plant", "gains", "disturbance")},

@@ -53,10 +53,10 @@ def test_reproduce_writes_both_scenarios_under_both_presets(tmp_path):
 def test_simulate_replays_a_disturbance_file(tmp_path):
     import jax.numpy as jnp
 
-    import jaxquad as jq
     from jaxquad.io.disturbance_io import load_disturbance, save_disturbance
+    from jaxquad.model import disturbance
 
-    dist = jq.disturbance.make(step_amp=[0.5, 0, 2.0, 0, 1.0, 0], step_onset=0.5, sin_amp=0.2, sin_omega=3.0)
+    dist = disturbance.make(step_amp=[0.5, 0, 2.0, 0, 1.0, 0], step_onset=0.5, sin_amp=0.2, sin_omega=3.0)
     save_disturbance(dist, tmp_path / "d.toml", header="test")
     loaded = load_disturbance(tmp_path / "d.toml")
     for a, b in zip(jax_leaves(loaded), jax_leaves(dist), strict=True):
@@ -64,7 +64,7 @@ def test_simulate_replays_a_disturbance_file(tmp_path):
     run = _jaxquad("simulate", "--scenario", "A", "--T", "1", "--disturbance", "d.toml", "--out", "r", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     data = np.load(tmp_path / "r" / "trajectory.npz")
-    expected = jq.disturbance.evaluate(dist, jnp.asarray(1.0))
+    expected = disturbance.evaluate(dist, jnp.asarray(1.0))
     np.testing.assert_allclose(data["d"][-1], expected, rtol=1e-12)
     (tmp_path / "bad.toml").write_text("offset = [1, 2]\n")
     bad = _jaxquad("simulate", "--scenario", "A", "--disturbance", "bad.toml", "--out", "x", cwd=tmp_path)

@@ -18,7 +18,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import jaxquad as jq
-from jaxquad import plots, run_io  # plots selects the Agg backend
+from jaxquad import plots  # plots selects the Agg backend
+from jaxquad.io import run_io
 from jaxquad.sweep import storage
 from jaxquad.sweep.config import load_config
 from jaxquad.sweep.sampling import sample_one
