@@ -26,6 +26,7 @@ class EstimateBounds:
 
 def rate(
     estimate: jax.Array,
+    *,
     sigma_u: jax.Array,
     beta_du: jax.Array,
     gamma: jax.Array,

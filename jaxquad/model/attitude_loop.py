@@ -12,6 +12,7 @@ from jaxquad.model import adaptive_law, auxiliary, observer, sliding_mode
 from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.plant import PlantState, euler_coupling
 from jaxquad.model.saturation import Limits, saturate_torque
+from jaxquad.model.switches import Switches
 
 
 @pytree_dataclass
@@ -65,30 +66,43 @@ def control(
     gains: AttitudeGains,
     limits: Limits,
     bounds: EstimateBounds,
+    *,
     J_nominal: jax.Array,
-    use_do: jax.Array,
-    use_aux: jax.Array,
-    use_adapt: jax.Array,
+    switches: Switches,
 ) -> tuple[AttitudeState, AttitudeOutput]:
     """Controller state derivative and outputs for the filtered reference xi_d = (xi_d,
     xi_d_dot, xi_d_ddot); the Coriolis terms f_att use the nominal inertia (SPEC Section 1)."""
     f = euler_coupling(plant.omega, J_nominal)
     dhat = observer.estimate(state.z, gains.lam, plant.omega)
     beta3_dot = auxiliary.first_rate(state.beta3, state.beta4, gains.h3)
-    e, e_dot = sliding_mode.tracking_error(plant.eta, plant.omega, xi_d[0], xi_d[1], state.beta3, beta3_dot)
+    aux = sliding_mode.Auxiliary(beta_a=state.beta3, beta_b=state.beta4, beta_a_dot=beta3_dot)
+    law = sliding_mode.LawGains(c=gains.c, alpha=gains.alpha, h_a=gains.h3, h_b=gains.h4)
+    e, e_dot = sliding_mode.tracking_error(x=plant.eta, x_dot=plant.omega, x_d=xi_d[0], x_d_dot=xi_d[1], aux=aux)
     sigma = sliding_mode.surface(e, e_dot, gains.c)
     U = sliding_mode.control(
-        1.0 / state.bhat, e_dot, sigma, f, xi_d[2], use_do * dhat, state.beta3, state.beta4, beta3_dot,
-        gains.c, gains.alpha, gains.h3, gains.h4,
-    )  # fmt: skip
+        law,
+        aux,
+        inverse_gain=1.0 / state.bhat,
+        e_dot=e_dot,
+        sigma=sigma,
+        f=f,
+        x_d_ddot=xi_d[2],
+        dhat=switches.do * dhat,
+    )
     u, du, clipped = saturate_torque(U, limits)
     bhat_rate = adaptive_law.rate(
-        state.bhat, sigma * u, state.beta4 * du, gains.gamma, gains.o, bounds.bhat_min, bounds.bhat_max
+        state.bhat,
+        sigma_u=sigma * u,
+        beta_du=state.beta4 * du,
+        gamma=gains.gamma,
+        o=gains.o,
+        lower=bounds.bhat_min,
+        upper=bounds.bhat_max,
     )
     state_dot = AttitudeState(
         z=observer.derivative(state.z, gains.lam, plant.omega, f, state.bhat * u),
         beta3=beta3_dot,
-        beta4=auxiliary.second_rate(state.beta3, state.beta4, gains.h4, use_aux * state.bhat * du),
-        bhat=use_adapt * bhat_rate,
+        beta4=auxiliary.second_rate(state.beta3, state.beta4, gains.h4, switches.aux * state.bhat * du),
+        bhat=switches.adapt * bhat_rate,
     )
     return state_dot, AttitudeOutput(U=U, u=u, du=du, clipped=clipped, dhat=dhat, sigma=sigma)

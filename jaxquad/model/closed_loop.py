@@ -51,11 +51,10 @@ class Outputs:
 def _position_loop(
     position: PositionState, plant_state: PlantState, ref: RefSample, params: Params
 ) -> tuple[PositionState, PositionOutput]:
-    on = params.switches
+    p = params
     return position_loop.control(
-        position, plant_state, ref, params.gains.position, params.limits, params.bounds, params.plant.g,
-        on.do, on.aux, on.adapt,
-    )  # fmt: skip
+        position, plant_state, ref, p.gains.position, p.limits, p.bounds, g=p.plant.g, switches=p.switches
+    )
 
 
 @pytree_dataclass
@@ -78,7 +77,7 @@ def derivative(t: jax.Array, state: State, params: Params) -> tuple[State, Outpu
 
 def field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]:
     """The closed-loop vector field for the time-only signals ``exo``, and the signals that produce it."""
-    on = params.switches
+    p = params
     ref, d = exo.ref, exo.d
     g = params.plant.g
     position_dot, pos = _position_loop(state.position, state.plant, ref, params)
@@ -86,9 +85,15 @@ def field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]
     filter_dot = command_filter.derivative(state.filter, alpha, params.gains.filter)
     xi_d = command_filter.reference(state.filter, filter_dot, params.gains.filter)
     attitude_dot, att = attitude_loop.control(
-        state.attitude, state.plant, xi_d, params.gains.attitude, params.limits, params.bounds,
-        params.nominal.J, on.do, on.aux, on.adapt,
-    )  # fmt: skip
+        state.attitude,
+        state.plant,
+        xi_d,
+        p.gains.attitude,
+        p.limits,
+        p.bounds,
+        J_nominal=p.nominal.J,
+        switches=p.switches,
+    )
     plant_dot = plant.derivative(state.plant, pos.sat.thrust, att.u, d, params.plant)
     b_true = params.plant.l / params.plant.J
     d_lumped = jnp.concatenate(

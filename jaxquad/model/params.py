@@ -14,6 +14,7 @@ from jaxquad.model.plant import Plant, PlantState
 from jaxquad.model.position_loop import PositionGains
 from jaxquad.model.reference import Reference
 from jaxquad.model.saturation import Limits
+from jaxquad.model.switches import Switches
 
 
 @pytree_dataclass
@@ -33,16 +34,6 @@ class Nominal:
     m: jax.Array
     J: jax.Array
     l: jax.Array
-
-
-@pytree_dataclass
-class Switches:
-    """Component switches for ablations, 1 = on, 0 = off: disturbance observer (dhat used in
-    the control laws), auxiliary systems (driven by du) and adaptation (estimate rates)."""
-
-    do: jax.Array
-    aux: jax.Array
-    adapt: jax.Array
 
 
 @pytree_dataclass

@@ -13,6 +13,7 @@ from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.plant import PlantState
 from jaxquad.model.reference import RefSample
 from jaxquad.model.saturation import Limits, VirtualInput, saturate_virtual_input
+from jaxquad.model.switches import Switches
 
 
 @pytree_dataclass
@@ -60,31 +61,37 @@ def control(
     gains: PositionGains,
     limits: Limits,
     bounds: EstimateBounds,
+    *,
     g: jax.Array,
-    use_do: jax.Array,
-    use_aux: jax.Array,
-    use_adapt: jax.Array,
+    switches: Switches,
 ) -> tuple[PositionState, PositionOutput]:
-    """Controller state derivative and outputs; the ``use_*`` switches (1 = on, 0 = off)
-    remove the DO, the auxiliary system or adaptation for ablations."""
+    """Controller state derivative and outputs for gravity g (m/s^2); the ``switches`` (1 = on,
+    0 = off) remove the DO, the auxiliary system or adaptation for ablations."""
     f = gravity_term(g)
     dhat = observer.estimate(state.z, gains.lam, plant.v)
     beta1_dot = auxiliary.first_rate(state.beta1, state.beta2, gains.h1)
-    e, e_dot = sliding_mode.tracking_error(plant.p, plant.v, ref.p, ref.v, state.beta1, beta1_dot)
+    aux = sliding_mode.Auxiliary(beta_a=state.beta1, beta_b=state.beta2, beta_a_dot=beta1_dot)
+    law = sliding_mode.LawGains(c=gains.c, alpha=gains.alpha, h_a=gains.h1, h_b=gains.h2)
+    e, e_dot = sliding_mode.tracking_error(x=plant.p, x_dot=plant.v, x_d=ref.p, x_d_dot=ref.v, aux=aux)
     sigma = sliding_mode.surface(e, e_dot, gains.c)
     U = sliding_mode.control(
-        1.0 / state.ghat, e_dot, sigma, f, ref.a, use_do * dhat, state.beta1, state.beta2, beta1_dot,
-        gains.c, gains.alpha, gains.h1, gains.h2,
-    )  # fmt: skip
+        law, aux, inverse_gain=1.0 / state.ghat, e_dot=e_dot, sigma=sigma, f=f, x_d_ddot=ref.a, dhat=switches.do * dhat
+    )
     sat = saturate_virtual_input(U, limits)
+    sigma_u, beta_du = component_sum(sigma * sat.u), component_sum(state.beta2 * sat.du)
     ghat_rate = adaptive_law.rate(
-        state.ghat, component_sum(sigma * sat.u), component_sum(state.beta2 * sat.du), gains.gamma, gains.o,
-        bounds.ghat_min, bounds.ghat_max,
-    )  # fmt: skip
+        state.ghat,
+        sigma_u=sigma_u,
+        beta_du=beta_du,
+        gamma=gains.gamma,
+        o=gains.o,
+        lower=bounds.ghat_min,
+        upper=bounds.ghat_max,
+    )
     state_dot = PositionState(
         z=observer.derivative(state.z, gains.lam, plant.v, f, state.ghat * sat.u),
         beta1=beta1_dot,
-        beta2=auxiliary.second_rate(state.beta1, state.beta2, gains.h2, use_aux * state.ghat * sat.du),
-        ghat=use_adapt * ghat_rate,
+        beta2=auxiliary.second_rate(state.beta1, state.beta2, gains.h2, switches.aux * state.ghat * sat.du),
+        ghat=switches.adapt * ghat_rate,
     )
     return state_dot, PositionOutput(U=U, sat=sat, dhat=dhat, sigma=sigma)
