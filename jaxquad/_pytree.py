@@ -1,8 +1,10 @@
-"""Frozen dataclasses registered as JAX pytrees: the one container type of jaxquad."""
+"""Frozen dataclasses registered as JAX pytrees: the one container type of jaxquad, and the
+:class:`Spec` each parameter field carries (unit, shape, bounds, equation)."""
 
 from __future__ import annotations
 
 import dataclasses
+import typing
 from typing import Any, TypeVar
 
 import jax
@@ -13,6 +15,50 @@ T = TypeVar("T")
 def static_field(**kwargs: Any) -> Any:
     """A dataclass field that is static (part of the treedef): flags, callables, sizes."""
     return dataclasses.field(metadata={"static": True}, **kwargs)
+
+
+@dataclasses.dataclass(frozen=True)
+class Spec:
+    """What a parameter field holds and may hold, stated once on the field: its unit, its shape
+    per sample where a file fixes it ((3,) per axis, () scalar), its bounds (``gt``/``ge`` below,
+    ``le`` above, ``above``/``at_least`` a sibling field), whether +inf is allowed (meaning "no
+    limit"), why (the condition and its equation number, or what a special value means), and the
+    equation that defines it. The checks, the file schemas, the tuner's ranges and the error
+    messages are derived from it (:mod:`jaxquad.model.validation`)."""
+
+    unit: str = ""
+    shape: tuple[int, ...] | None = None
+    gt: float | None = None
+    ge: float | None = None
+    le: float | None = None
+    above: str | None = None
+    at_least: str | None = None
+    infinite: bool = False
+    why: str = ""
+    equation: str = ""
+
+
+def parameter(**spec: Any) -> Any:
+    """A pytree leaf field with its :class:`Spec` as metadata, e.g. ``m: jax.Array = parameter(unit="kg", gt=0.0)``."""
+    return dataclasses.field(metadata={"spec": Spec(**spec)})
+
+
+def leaf_specs(tree: Any) -> dict[str, Spec]:
+    """The :class:`Spec` of every leaf field that declares one, by dotted path (as :func:`leaf_paths`
+    names them), for a tree of pytree dataclasses or for such a dataclass type."""
+    out: dict[str, Spec] = {}
+
+    def walk(node: Any, prefix: str) -> None:
+        hints = typing.get_type_hints(node) if isinstance(node, type) else {}
+        for f in dataclasses.fields(node):
+            child = hints.get(f.name) if isinstance(node, type) else getattr(node, f.name)
+            if dataclasses.is_dataclass(child):
+                walk(child, f"{prefix}{f.name}.")
+            elif "spec" in f.metadata:
+                out[prefix + f.name] = f.metadata["spec"]
+
+    walk(tree, "")
+    return out
 
 
 def pytree_dataclass(cls: type[T]) -> type[T]:

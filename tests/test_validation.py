@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
+from jaxquad._pytree import leaf_specs
 from jaxquad.io.gains_io import gains_from_dict, gains_to_dict, load_gains, save_gains
 from jaxquad.model import validation
 from jaxquad.sim import compiled
 
 BASE = jq.make("default", "A")
+INFINITE_ALLOWED = {"limits.nu_pos", "limits.nu_att", "thresholds.blowup", "thresholds.pos_diverged"}
 
 
 @pytest.fixture
@@ -48,15 +50,19 @@ def test_out_of_range_parameters_are_named(path, value, message, no_compute):
     assert message in str(error.value)
 
 
-@pytest.mark.parametrize(("name", "rule"), list(validation.GAIN_RULES.items()))
-def test_gains_that_break_the_stability_conditions_are_refused(name, rule, no_compute):
-    _, allowed = rule
-    bound = 0.5 if "1/2" in allowed else 0.0
+@pytest.mark.parametrize(("name", "spec"), list(leaf_specs(jq.Gains).items()))
+def test_gains_that_break_the_stability_conditions_are_refused(name, spec, no_compute):
+    assert spec.gt in (0.0, 0.5) and spec.why  # each gain's condition, with its equation
     current = jq.get_path(BASE.gains, name)
-    p = jq.set_path(BASE, f"gains.{name}", jnp.full_like(current, bound))
+    p = jq.set_path(BASE, f"gains.{name}", jnp.full_like(current, spec.gt))
     with pytest.raises(ValueError) as error:
         jq.simulate_metrics(p)
-    assert str(error.value).startswith(f"gains.{name} = ") and allowed in str(error.value)
+    allowed = validation.allowed(spec)
+    assert str(error.value).startswith(f"gains.{name} = ") and allowed in str(error.value) and spec.why in allowed
+
+
+def test_infinity_is_allowed_where_it_means_no_limit():
+    assert {path for path, spec in leaf_specs(BASE).items() if spec.infinite} == INFINITE_ALLOWED
 
 
 @pytest.mark.parametrize("path", [name for name in jq.leaf_paths(BASE) if jq.get_path(BASE, name).size])
@@ -64,7 +70,7 @@ def test_gains_that_break_the_stability_conditions_are_refused(name, rule, no_co
 def test_nan_or_infinity_in_any_parameter_is_named(path, bad, no_compute):
     leaf = jq.get_path(BASE, path)
     p = jq.set_path(BASE, path, leaf.at[(0,) * leaf.ndim].set(bad))
-    if bad == np.inf and path in validation.INFINITE_ALLOWED:
+    if bad == np.inf and path in INFINITE_ALLOWED:
         validation.check_params(p)  # infinity means "no clip" / "no bound" here
         return
     with pytest.raises(ValueError) as error:

@@ -1,15 +1,16 @@
-"""Gains files (SPEC Section 9): TOML with [position], [attitude] and [filter] tables.
+"""Gains files (SPEC Section 9): TOML with [position], [attitude] and [filter] tables, one key per
+field of :class:`PositionGains`, :class:`AttitudeGains` and :class:`FilterGains` (3 numbers for a
+per-axis gain, one for a scalar).
 
-    [position]   lam, alpha, c, h1, h2 (3 each); gamma, o (scalars)
-    [attitude]   lam, alpha, c, h3, h4, gamma, o (3 each)
-    [filter]     wn, zeta
-
-Loading is strict (pydantic): an unknown or missing key, a wrong type or length, or a gain
-set that breaks SPEC Section 6's stability conditions is a ``ValueError`` naming the key.
+The file schema is derived from those fields' specs, so it cannot drift from them: loading is
+strict (pydantic), and an unknown or missing key, a wrong type or length, or a gain set that
+breaks SPEC Section 6's stability conditions is a ``ValueError`` naming the key.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from pathlib import Path
 from typing import Annotated
 
@@ -18,49 +19,30 @@ import numpy as np
 import pydantic
 
 from jaxquad.io import toml_io
-from jaxquad.model.attitude_loop import AttitudeGains
-from jaxquad.model.command_filter import FilterGains
 from jaxquad.model.params import Gains
-from jaxquad.model.position_loop import PositionGains
-from jaxquad.model.validation import check_gains
+from jaxquad.model.validation import allowed, check_gains
 
 Finite = Annotated[float, pydantic.Field(strict=False, allow_inf_nan=False)]
 Three = Annotated[list[Finite], pydantic.Field(min_length=3, max_length=3)]
+_STRICT = pydantic.ConfigDict(extra="forbid")
+_GROUPS = typing.get_type_hints(Gains)  # table name -> PositionGains, AttitudeGains, FilterGains
 
 
-class _Strict(pydantic.BaseModel):
-    model_config = pydantic.ConfigDict(extra="forbid")
+def _table(group: type) -> type[pydantic.BaseModel]:
+    """The schema of one table: a key per field, a list of 3 numbers for per-axis gains."""
+    fields = {}
+    for f in dataclasses.fields(group):
+        spec = f.metadata["spec"]
+        where = f"; {spec.equation}" if spec.equation else ""
+        fields[f.name] = (Three if spec.shape == (3,) else Finite, pydantic.Field(description=allowed(spec) + where))
+    return pydantic.create_model(group.__name__, __config__=_STRICT, **fields)
 
 
-class _Position(_Strict):
-    lam: Three
-    alpha: Three
-    c: Three
-    h1: Three
-    h2: Three
-    gamma: Finite
-    o: Finite
-
-
-class _Attitude(_Strict):
-    lam: Three
-    alpha: Three
-    c: Three
-    h3: Three
-    h4: Three
-    gamma: Three
-    o: Three
-
-
-class _Filter(_Strict):
-    wn: Finite
-    zeta: Finite
-
-
-class _GainsFile(_Strict):
-    position: _Position
-    attitude: _Attitude
-    filter: _Filter
+_GainsFile = pydantic.create_model(
+    "GainsFile",
+    __config__=_STRICT,
+    **{name: (_table(group), ...) for name, group in _GROUPS.items()},
+)
 
 
 def pydantic_message(error: pydantic.ValidationError, where: str) -> str:
@@ -82,11 +64,7 @@ def gains_from_dict(data: dict, where: str = "gains", dtype: str = "float64") ->
     def arrays(model: pydantic.BaseModel) -> dict[str, jnp.ndarray]:
         return {k: jnp.asarray(np.asarray(v, np.float64), dtype) for k, v in model.model_dump().items()}
 
-    gains = Gains(
-        position=PositionGains(**arrays(parsed.position)),
-        attitude=AttitudeGains(**arrays(parsed.attitude)),
-        filter=FilterGains(**arrays(parsed.filter)),
-    )
+    gains = Gains(**{name: group(**arrays(getattr(parsed, name))) for name, group in _GROUPS.items()})
     try:
         check_gains(gains, prefix="")
     except ValueError as error:
@@ -100,7 +78,7 @@ def gains_to_dict(gains: Gains) -> dict:
     def plain(obj) -> dict:
         return {k: np.asarray(v, np.float64).tolist() for k, v in vars(obj).items()}
 
-    return {"position": plain(gains.position), "attitude": plain(gains.attitude), "filter": plain(gains.filter)}
+    return {name: plain(group) for name, group in vars(gains).items()}
 
 
 def load_gains(path: str | Path, dtype: str = "float64") -> Gains:

@@ -11,17 +11,17 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 
 
 @pytree_dataclass
 class EstimateBounds:
     """Projection intervals: ghat (estimate of 1/m, 1/kg) and bhat (3,) (estimates of l/J, 1/(kg m))."""
 
-    ghat_min: jax.Array
-    ghat_max: jax.Array
-    bhat_min: jax.Array
-    bhat_max: jax.Array
+    ghat_min: jax.Array = parameter(unit="1/kg", gt=0.0, equation="(24)")
+    ghat_max: jax.Array = parameter(unit="1/kg", at_least="ghat_min", equation="(24)")
+    bhat_min: jax.Array = parameter(unit="1/(kg m)", shape=(3,), gt=0.0, equation="(41)")
+    bhat_max: jax.Array = parameter(unit="1/(kg m)", shape=(3,), at_least="bhat_min", equation="(41)")
 
 
 def rate(

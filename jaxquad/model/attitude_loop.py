@@ -7,7 +7,7 @@ import jax
 
 from jaxquad import _fastmath as fastmath
 from jaxquad._broadcast import stack
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 from jaxquad.model import adaptive_law, auxiliary, observer, sliding_mode
 from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.plant import PlantState, euler_coupling
@@ -17,15 +17,16 @@ from jaxquad.model.switches import Switches
 
 @pytree_dataclass
 class AttitudeGains:
-    """Table 2, attitude loop, (3,) each per axis phi, theta, psi: lam, alpha, c, h3, h4, gamma, o."""
+    """Table 2, attitude loop, (3,) each per axis phi, theta, psi: lam, alpha, c, h3, h4, gamma, o;
+    each bounded by the stability conditions (44)."""
 
-    lam: jax.Array
-    alpha: jax.Array
-    c: jax.Array
-    h3: jax.Array
-    h4: jax.Array
-    gamma: jax.Array
-    o: jax.Array
+    lam: jax.Array = parameter(shape=(3,), gt=0.5, why="stability condition lambda - 1/2 > 0 of (44)", equation="(31)")
+    alpha: jax.Array = parameter(shape=(3,), gt=0.5, why="stability condition alpha - 1/2 > 0 of (44)", equation="(38)")
+    c: jax.Array = parameter(shape=(3,), gt=0.0, why="sliding surface (36)", equation="(36)")
+    h3: jax.Array = parameter(shape=(3,), gt=0.0, why="stability condition h3 > 0 of (44)", equation="(35)")
+    h4: jax.Array = parameter(shape=(3,), gt=0.5, why="stability condition h4 - 1/2 > 0 of (44)", equation="(35)")
+    gamma: jax.Array = parameter(shape=(3,), gt=0.0, why="adaptive law (40)", equation="(40)")
+    o: jax.Array = parameter(shape=(3,), gt=0.0, why="stability condition o_i > 0 of (44)", equation="(40)")
 
 
 @pytree_dataclass

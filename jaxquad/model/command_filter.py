@@ -8,15 +8,15 @@ from __future__ import annotations
 
 import jax
 
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 
 
 @pytree_dataclass
 class FilterGains:
     """Natural frequency wn (rad/s) and damping zeta (not in Table 2; SPEC: 50, 0.9)."""
 
-    wn: jax.Array
-    zeta: jax.Array
+    wn: jax.Array = parameter(unit="rad/s", shape=(), gt=0.0, why="command filter (12)", equation="(12)")
+    zeta: jax.Array = parameter(shape=(), gt=0.0, why="command filter (12)", equation="(12)")
 
 
 @pytree_dataclass

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 
 
 @pytree_dataclass
@@ -27,12 +27,12 @@ class Disturbance:
     offset: jax.Array  # (6,)
     step_amp: jax.Array  # (6, Ks)
     step_onset: jax.Array  # (6, Ks) s
-    step_rise: jax.Array  # (6, Ks) s, 0 = exact step
+    step_rise: jax.Array = parameter(unit="s", ge=0.0, why="0 = exact step")  # (6, Ks)
     sin_amp: jax.Array  # (6, Kw)
     sin_omega: jax.Array  # (6, Kw) rad/s
     sin_phase: jax.Array  # (6, Kw) rad
     pwc_values: jax.Array  # (6, Kp)
-    pwc_duration: jax.Array  # () s per segment
+    pwc_duration: jax.Array = parameter(unit="s", gt=0.0)  # () per segment
 
 
 def evaluate(dist: Disturbance, t: jax.Array) -> jax.Array:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import jax
 
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.attitude_loop import AttitudeGains
 from jaxquad.model.command_filter import FilterGains
@@ -31,9 +31,9 @@ class Nominal:
     """The controller's nominal model (SPEC Section 6): m0 (kg), J0 (3,) (kg m^2), l0 (m).
     Initial estimates ghat(0) = 1/m0, bhat(0) = l0/J0; Coriolis terms use J0."""
 
-    m: jax.Array
-    J: jax.Array
-    l: jax.Array
+    m: jax.Array = parameter(unit="kg", gt=0.0)
+    J: jax.Array = parameter(unit="kg m^2", shape=(3,), gt=0.0)
+    l: jax.Array = parameter(unit="m", gt=0.0)
 
 
 @pytree_dataclass
@@ -42,11 +42,11 @@ class Thresholds:
     the divergence bound on pos_max (m), and the blow-up bound (any |state|) at which a
     sample's state is frozen so that it cannot produce non-finite numbers."""
 
-    pos_success: jax.Array
-    yaw_success: jax.Array
-    ultimate_window: jax.Array
-    pos_diverged: jax.Array
-    blowup: jax.Array
+    pos_success: jax.Array = parameter(unit="m", gt=0.0)
+    yaw_success: jax.Array = parameter(unit="rad", gt=0.0)
+    ultimate_window: jax.Array = parameter(unit="s", gt=0.0)
+    pos_diverged: jax.Array = parameter(unit="m", gt=0.0, infinite=True)
+    blowup: jax.Array = parameter(gt=0.0, infinite=True)
 
 
 @pytree_dataclass

@@ -7,17 +7,17 @@ import jax.numpy as jnp
 
 from jaxquad import _fastmath as fastmath
 from jaxquad._broadcast import stack
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 
 
 @pytree_dataclass
 class Plant:
     """True physical parameters (Table 1, SI units)."""
 
-    m: jax.Array  # mass (kg)
-    J: jax.Array  # (3,) inertias Jx, Jy, Jz (kg m^2)
-    l: jax.Array  # arm length (m)
-    g: jax.Array  # gravitational acceleration (m/s^2), also known to the controller
+    m: jax.Array = parameter(unit="kg", gt=0.0, equation="(1)")  # mass
+    J: jax.Array = parameter(unit="kg m^2", shape=(3,), gt=0.0, equation="(1)")  # inertias Jx, Jy, Jz
+    l: jax.Array = parameter(unit="m", gt=0.0, equation="(1)")  # arm length
+    g: jax.Array = parameter(unit="m/s^2", ge=0.0, equation="(1)")  # gravity, also known to the controller
 
 
 @pytree_dataclass

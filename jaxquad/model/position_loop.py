@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._broadcast import component_sum
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 from jaxquad.model import adaptive_law, auxiliary, observer, sliding_mode
 from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.plant import PlantState
@@ -18,15 +18,16 @@ from jaxquad.model.switches import Switches
 
 @pytree_dataclass
 class PositionGains:
-    """Table 2, position loop: lam, alpha, c, h1, h2 (3,) per axis x, y, z; gamma, o scalars (gamma1, o1)."""
+    """Table 2, position loop: lam, alpha, c, h1, h2 (3,) per axis x, y, z; gamma, o scalars (gamma1,
+    o1); each bounded by the stability conditions (28)."""
 
-    lam: jax.Array
-    alpha: jax.Array
-    c: jax.Array
-    h1: jax.Array
-    h2: jax.Array
-    gamma: jax.Array
-    o: jax.Array
+    lam: jax.Array = parameter(shape=(3,), gt=0.5, why="stability condition lambda - 1/2 > 0 of (28)", equation="(13)")
+    alpha: jax.Array = parameter(shape=(3,), gt=0.5, why="stability condition alpha - 1/2 > 0 of (28)", equation="(21)")
+    c: jax.Array = parameter(shape=(3,), gt=0.0, why="sliding surface (18)", equation="(18)")
+    h1: jax.Array = parameter(shape=(3,), gt=0.0, why="stability condition h1 > 0 of (28)", equation="(17)")
+    h2: jax.Array = parameter(shape=(3,), gt=0.5, why="stability condition h2 - 1/2 > 0 of (28)", equation="(17)")
+    gamma: jax.Array = parameter(shape=(), gt=0.0, why="adaptive law (23)", equation="(23)")
+    o: jax.Array = parameter(shape=(), gt=0.0, why="stability condition o1 > 0 of (28)", equation="(23)")
 
 
 @pytree_dataclass

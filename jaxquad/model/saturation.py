@@ -5,23 +5,25 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxquad._broadcast import component_any, component_sum
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 
 
 @pytree_dataclass
 class Limits:
     """Actuator limits (Section 4 of the paper) and the controller's saturation design."""
 
-    thrust_min: jax.Array  # N
-    thrust_max: jax.Array  # N
-    tau_min: jax.Array  # (3,) N m
-    tau_max: jax.Array  # (3,) N m
-    tilt_max: jax.Array  # rad; pi/2 means no tilt cap
-    uz_min: jax.Array  # N, floor of the vertical virtual input
-    nu_pos: jax.Array  # (3,) N, clip of du_pos (the finite-energy bound after (17)); inf = none
-    nu_att: jax.Array  # (3,) N m, clip of du_att; inf = none
+    thrust_min: jax.Array = parameter(unit="N", ge=0.0, equation="(30)")
+    thrust_max: jax.Array = parameter(unit="N", above="thrust_min", equation="(30)")
+    tau_min: jax.Array = parameter(unit="N m", shape=(3,))
+    tau_max: jax.Array = parameter(unit="N m", shape=(3,), above="tau_min")
+    tilt_max: jax.Array = parameter(unit="rad", gt=0.0, le=np.pi / 2, why="pi/2 = no cap")
+    uz_min: jax.Array = parameter(unit="N", gt=0.0)  # floor of the vertical virtual input
+    # clips of du_pos (the finite-energy bound after (17)) and du_att
+    nu_pos: jax.Array = parameter(unit="N", shape=(3,), gt=0.0, infinite=True, why="inf = no clip", equation="(17)")
+    nu_att: jax.Array = parameter(unit="N m", shape=(3,), gt=0.0, infinite=True, why="inf = no clip", equation="(35)")
 
 
 @pytree_dataclass

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax
 
-from jaxquad._pytree import pytree_dataclass
+from jaxquad._pytree import parameter, pytree_dataclass
 
 
 @pytree_dataclass
@@ -13,6 +13,6 @@ class Switches:
     the control laws (21), (38)), auxiliary systems (driven by du, (17), (35)) and adaptation
     (the estimate rates (23), (40))."""
 
-    do: jax.Array
-    aux: jax.Array
-    adapt: jax.Array
+    do: jax.Array = parameter(ge=0.0, le=1.0)
+    aux: jax.Array = parameter(ge=0.0, le=1.0)
+    adapt: jax.Array = parameter(ge=0.0, le=1.0)

@@ -1,84 +1,47 @@
 """Input checks that run on the host before any compute: each failure is a ``ValueError``
-naming the parameter, its value and what is allowed. Traced values (inside ``jit``,
-``vmap`` or ``grad``) cannot be checked and are skipped."""
+naming the parameter, its value and what is allowed. What is allowed is each field's
+:class:`~jaxquad._pytree.Spec` (its bounds, unit and the condition they come from, stated on the
+field); :func:`allowed` puts it in words. Traced values (inside ``jit``, ``vmap`` or ``grad``)
+cannot be checked and are skipped."""
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import jax
 import numpy as np
 
-from jaxquad._pytree import leaf_paths
+from jaxquad._pytree import Spec, leaf_paths, leaf_specs
 from jaxquad.model.params import Gains, Params
 
-Rule = tuple[Callable[[np.ndarray], np.ndarray], str]
+_NAMED = {0.5: "1/2", float(np.pi / 2): "pi/2"}  # bounds as the stability conditions write them
 
 
-def _gt(x: float) -> Callable[[np.ndarray], np.ndarray]:
-    return lambda v: v > x
+def _number(x: float) -> str:
+    return _NAMED.get(x, f"{x:g}")
 
 
-def _ge(x: float) -> Callable[[np.ndarray], np.ndarray]:
-    return lambda v: v >= x
+def allowed(spec: Spec) -> str:
+    """A field's bounds in words, e.g. 'must be > 1/2 on every axis (stability condition ... of (28))'."""
+    if spec.le is not None:
+        low, bracket = (spec.gt, "(") if spec.gt is not None else (spec.ge, "[")
+        text = f"must be in {bracket}{_number(low)}, {_number(spec.le)}]"
+    else:
+        text = f"must be > {_number(spec.gt)}" if spec.gt is not None else f"must be >= {_number(spec.ge)}"
+    text += f" {spec.unit}" if spec.unit else ""
+    text += " on every axis" if spec.shape == (3,) else ""
+    return text + (f" ({spec.why})" if spec.why else "")
 
 
-# Stability conditions of (28)-(29) and (44)-(45) (SPEC Section 6) and physical ranges.
-GAIN_RULES: dict[str, Rule] = {
-    "position.lam": (_gt(0.5), "must be > 1/2 (stability condition lambda - 1/2 > 0 of (28))"),
-    "position.alpha": (_gt(0.5), "must be > 1/2 (stability condition alpha - 1/2 > 0 of (28))"),
-    "position.c": (_gt(0.0), "must be > 0 (sliding surface (18))"),
-    "position.h1": (_gt(0.0), "must be > 0 (stability condition h1 > 0 of (28))"),
-    "position.h2": (_gt(0.5), "must be > 1/2 (stability condition h2 - 1/2 > 0 of (28))"),
-    "position.gamma": (_gt(0.0), "must be > 0 (adaptive law (23))"),
-    "position.o": (_gt(0.0), "must be > 0 (stability condition o1 > 0 of (28))"),
-    "attitude.lam": (_gt(0.5), "must be > 1/2 (stability condition lambda - 1/2 > 0 of (44))"),
-    "attitude.alpha": (_gt(0.5), "must be > 1/2 (stability condition alpha - 1/2 > 0 of (44))"),
-    "attitude.c": (_gt(0.0), "must be > 0 (sliding surface (36))"),
-    "attitude.h3": (_gt(0.0), "must be > 0 (stability condition h3 > 0 of (44))"),
-    "attitude.h4": (_gt(0.5), "must be > 1/2 (stability condition h4 - 1/2 > 0 of (44))"),
-    "attitude.gamma": (_gt(0.0), "must be > 0 (adaptive law (40))"),
-    "attitude.o": (_gt(0.0), "must be > 0 (stability condition o_i > 0 of (44))"),
-    "filter.wn": (_gt(0.0), "must be > 0 rad/s (command filter (12))"),
-    "filter.zeta": (_gt(0.0), "must be > 0 (command filter (12))"),
-}
+def _bounded(spec: Spec) -> bool:
+    return spec.gt is not None or spec.ge is not None or spec.le is not None
 
-PARAM_RULES: dict[str, Rule] = {
-    "plant.m": (_gt(0.0), "must be > 0 kg"),
-    "plant.J": (_gt(0.0), "must be > 0 kg m^2 on every axis"),
-    "plant.l": (_gt(0.0), "must be > 0 m"),
-    "plant.g": (_ge(0.0), "must be >= 0 m/s^2"),
-    "nominal.m": (_gt(0.0), "must be > 0 kg"),
-    "nominal.J": (_gt(0.0), "must be > 0 kg m^2 on every axis"),
-    "nominal.l": (_gt(0.0), "must be > 0 m"),
-    "limits.thrust_min": (_ge(0.0), "must be >= 0 N"),
-    "limits.tilt_max": (lambda v: (v > 0) & (v <= np.pi / 2 + 1e-7), "must be in (0, pi/2] rad (pi/2 = no cap)"),
-    "limits.uz_min": (_gt(0.0), "must be > 0 N"),
-    "limits.nu_pos": (_gt(0.0), "must be > 0 N (inf = no clip)"),
-    "limits.nu_att": (_gt(0.0), "must be > 0 N m (inf = no clip)"),
-    "bounds.ghat_min": (_gt(0.0), "must be > 0 1/kg"),
-    "bounds.bhat_min": (_gt(0.0), "must be > 0 on every axis"),
-    "disturbance.step_rise": (_ge(0.0), "must be >= 0 s (0 = exact step)"),
-    "disturbance.pwc_duration": (_gt(0.0), "must be > 0 s"),
-    "switches.do": (lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]"),
-    "switches.aux": (lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]"),
-    "switches.adapt": (lambda v: (v >= 0) & (v <= 1), "must be in [0, 1]"),
-    "thresholds.pos_success": (_gt(0.0), "must be > 0 m"),
-    "thresholds.yaw_success": (_gt(0.0), "must be > 0 rad"),
-    "thresholds.ultimate_window": (_gt(0.0), "must be > 0 s"),
-    "thresholds.pos_diverged": (_gt(0.0), "must be > 0 m"),
-    "thresholds.blowup": (_gt(0.0), "must be > 0"),
-} | {f"gains.{k}": v for k, v in GAIN_RULES.items()}
 
-# (lower, upper, what): lower <= upper (strictly below when the flag is set).
-ORDER_RULES = [
-    ("limits.thrust_min", "limits.thrust_max", True),
-    ("limits.tau_min", "limits.tau_max", True),
-    ("bounds.ghat_min", "bounds.ghat_max", False),
-    ("bounds.bhat_min", "bounds.bhat_max", False),
-]
-
-INFINITE_ALLOWED = {"limits.nu_pos", "limits.nu_att", "thresholds.blowup", "thresholds.pos_diverged"}
+def _within(value: np.ndarray, spec: Spec) -> np.ndarray:
+    """Elementwise: the bounds of ``spec`` hold (compared in the value's dtype)."""
+    ok = np.ones(value.shape, bool)
+    for bound, holds in ((spec.gt, np.greater), (spec.ge, np.greater_equal), (spec.le, np.less_equal)):
+        if bound is not None:
+            ok &= holds(value, np.asarray(bound, value.dtype))
+    return ok
 
 
 def _show(value: np.ndarray, bad: np.ndarray) -> str:
@@ -94,36 +57,46 @@ def _concrete(tree) -> dict[str, np.ndarray]:
     return {n: np.asarray(x) for n, x in zip(names, leaves, strict=True) if not isinstance(x, jax.core.Tracer)}
 
 
-def _apply(values: dict[str, np.ndarray], rules: dict[str, Rule], prefix: str = "") -> None:
+def _check_leaves(values: dict[str, np.ndarray], specs: dict[str, Spec], prefix: str = "") -> None:
+    """Every float leaf finite (or +inf where its spec allows it) and within its spec's bounds."""
     for name, value in values.items():
         if not np.issubdtype(value.dtype, np.floating):
             continue
-        finite = np.isfinite(value) | ((name in INFINITE_ALLOWED) & (value == np.inf))
+        spec = specs.get(name, Spec())
+        finite = np.isfinite(value) | (spec.infinite & (value == np.inf))
         if not np.all(finite):
             raise ValueError(f"{prefix}{name} = {_show(value, ~finite)}: must be finite (no NaN or infinity)")
-        if name in rules:
-            test, allowed = rules[name]
-            ok = test(value)
+        if _bounded(spec):
+            ok = _within(value, spec)
             if not np.all(ok):
-                raise ValueError(f"{prefix}{name} = {_show(value, ~ok)}: {allowed}")
+                raise ValueError(f"{prefix}{name} = {_show(value, ~ok)}: {allowed(spec)}")
+
+
+def _check_order(values: dict[str, np.ndarray], specs: dict[str, Spec]) -> None:
+    """Every field with ``above`` / ``at_least`` lies above (not below) its sibling."""
+    for high, spec in specs.items():
+        sibling = spec.above or spec.at_least
+        low = f"{high.rpartition('.')[0]}.{sibling}" if sibling else None
+        if low not in values or high not in values:
+            continue
+        lo, hi = np.broadcast_arrays(values[low], values[high])
+        ok = lo < hi if spec.above else lo <= hi
+        if not np.all(ok):
+            relation = "<" if spec.above else "<="
+            raise ValueError(f"{low} = {_show(lo, ~ok)}, {high} = {_show(hi, ~ok)}: need {low} {relation} {high}")
 
 
 def check_gains(gains: Gains, prefix: str = "gains.") -> None:
     """Raise ``ValueError`` unless every gain is finite and meets SPEC Section 6's conditions."""
-    _apply(_concrete(gains), GAIN_RULES, prefix)
+    _check_leaves(_concrete(gains), leaf_specs(Gains), prefix)
 
 
 def check_params(params: Params) -> None:
     """Raise ``ValueError`` on the first parameter that is non-finite or out of range."""
     values = _concrete(params)
-    _apply(values, PARAM_RULES)
-    for low, high, strict in ORDER_RULES:
-        if low in values and high in values:
-            lo, hi = np.broadcast_arrays(values[low], values[high])
-            ok = lo < hi if strict else lo <= hi
-            if not np.all(ok):
-                relation = "<" if strict else "<="
-                raise ValueError(f"{low} = {_show(lo, ~ok)}, {high} = {_show(hi, ~ok)}: need {low} {relation} {high}")
+    specs = leaf_specs(params)
+    _check_leaves(values, specs)
+    _check_order(values, specs)
     _check_initial_estimates(values)
 
 

@@ -41,6 +41,7 @@ range is a ``ValueError`` naming the key, before any compute.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -48,6 +49,7 @@ import pydantic
 
 from jaxquad.io import toml_io
 from jaxquad.io.gains_io import pydantic_message
+from jaxquad.tune.objective import Weights
 from jaxquad.tune.space import TUNABLE
 
 Finite = Annotated[float, pydantic.Field(allow_inf_nan=False)]
@@ -60,15 +62,18 @@ class _Strict(pydantic.BaseModel):
     model_config = pydantic.ConfigDict(extra="forbid")
 
 
-class WeightsModel(_Strict):
-    track: NonNegative = 1.0
-    late: NonNegative = 1000.0
-    ultimate: NonNegative = 10.0
-    yaw: NonNegative = 1.0
-    saturation: NonNegative = 1e-4
-    divergence: NonNegative = 1.0
-    divergence_start: Positive = 2.0
-    divergence_width: Positive = 0.5
+# The default of each field of jaxquad.tune.objective.Weights (the [weights] table takes exactly
+# those fields): the weights are >= 0, the divergence penalty's start and width (m) > 0.
+WEIGHT_DEFAULTS = {"track": 1.0, "late": 1000.0, "ultimate": 10.0, "yaw": 1.0, "saturation": 1e-4, "divergence": 1.0,
+                   "divergence_start": 2.0, "divergence_width": 0.5}  # fmt: skip
+WeightsModel = pydantic.create_model(
+    "WeightsModel",
+    __config__=pydantic.ConfigDict(extra="forbid"),
+    **{
+        f.name: (Positive if f.name.startswith("divergence_") else NonNegative, WEIGHT_DEFAULTS[f.name])
+        for f in dataclasses.fields(Weights)
+    },
+)
 
 
 class RangeModel(_Strict):

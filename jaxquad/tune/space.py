@@ -18,12 +18,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxquad._pytree import get_path, set_path
+from jaxquad._pytree import get_path, leaf_specs, set_path
 from jaxquad.model.params import Gains
-from jaxquad.model.validation import GAIN_RULES
 
-# Strict lower thresholds of the conditions in jaxquad.model.validation.GAIN_RULES.
-THRESHOLDS = {name: (0.5 if "1/2" in allowed else 0.0) for name, (_, allowed) in GAIN_RULES.items()}
+SPECS = leaf_specs(Gains)  # path relative to Gains -> the field's Spec
+THRESHOLDS = {path: spec.gt for path, spec in SPECS.items()}  # the strict lower bound of each gain
 TUNABLE = tuple(THRESHOLDS)
 
 
@@ -92,9 +91,6 @@ def check_range(r: Range, base: Gains) -> None:
             raise ValueError(f"{r.path}.{name} = {list(values)}: must be finite")
     lo, hi = np.broadcast_arrays(np.asarray(r.lo), np.asarray(r.hi))
     if np.any(lo <= THRESHOLDS[r.path]):
-        raise ValueError(
-            f"{r.path}.min = {list(r.lo)}: must be > {THRESHOLDS[r.path]} (stability condition: "
-            f"{GAIN_RULES[r.path][1]})"
-        )
+        raise ValueError(f"{r.path}.min = {list(r.lo)}: must be > {THRESHOLDS[r.path]} ({SPECS[r.path].why})")
     if np.any(hi <= lo):
         raise ValueError(f"{r.path}: max = {list(r.hi)} must be > min = {list(r.lo)}")
