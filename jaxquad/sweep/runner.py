@@ -79,7 +79,6 @@ def evaluate_chunks(sampler: Sampler, chunks: list[np.ndarray], mesh: Mesh, size
     draws = sampler.draw(np.concatenate(padded))
     axes = [0 if b else None for b in sampler.batched]
     leaves, axes = variants.expand(sampler.leaves(draws), axes, sampler.names, config.variants, size * n_devices)
-    jq.check_params(jax.tree.unflatten(sampler.treedef, leaves))
     params = jax.tree.unflatten(sampler.treedef, [_put(x, mesh, a) for x, a in zip(leaves, axes, strict=True)])
     metrics = storage.metric_columns(_to_host(_simulate_sharded(params, tuple(axes), config.horizon, mesh)))
     sampled = sampler.columns(draws)

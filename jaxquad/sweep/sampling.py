@@ -17,6 +17,7 @@ leaves in which scenarios A and B differ (reference, disturbance) are sampled le
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from statistics import NormalDist
 
 import jax
@@ -331,19 +332,48 @@ def sample_one(config: SweepConfig, index: int, dtype: str | None = None) -> jq.
     return jax.tree.unflatten(jax.tree.structure(params), leaves)
 
 
+MAX_CHECKED_ENTRIES = 16  # check_config checks 2^k corners per scenario
+
+
 def check_config(config: SweepConfig) -> None:
-    """Resolve every path and check the parameters (jq.check_params) with every sampled value
-    at the low end of its range, then at the high end, for each scenario."""
+    """Resolve every path and check the parameters (jq.check_params, once) at every corner of the
+    sampled ranges: each sampled value at the low or the high end of its range, in every
+    combination, for each scenario. Every check is monotone in each sampled value (a bound on a
+    leaf that is set, scaled or shifted by it, or an order between two leaves), so the corners
+    cover every sample the config can draw."""
     sampler = make_sampler(config, "float32")
-    for scenario in config.scenarios:
-        for end, label in ((0, "low"), (1, "high")):
-            values = [
-                np.full((1, c) if e.per_channel else 1, e.support()[end])
-                for e, c in zip(sampler.entries, sampler.channels, strict=True)
-            ]
-            draws = Draws(indices=np.arange(1), scenario=np.full(1, scenario), values=values)
+    k = len(sampler.entries)
+    if k > MAX_CHECKED_ENTRIES:
+        raise ValueError(
+            f"{k} sampled entries: at most {MAX_CHECKED_ENTRIES} (every corner of their ranges is checked)"
+        )
+    ends = np.asarray(list(itertools.product((0, 1), repeat=k)), int).reshape(2**k, k)
+    corners = [(scenario, row) for scenario in config.scenarios for row in ends]
+
+    def draws(rows: list[tuple[str, np.ndarray]]) -> Draws:
+        values = []
+        for j, (entry, channels) in enumerate(zip(sampler.entries, sampler.channels, strict=True)):
+            value = np.asarray([entry.support()[row[j]] for _, row in rows], np.float64)
+            values.append(np.repeat(value[:, None], channels, axis=1) if entry.per_channel else value)
+        return Draws(indices=np.arange(len(rows)), scenario=np.asarray([s for s, _ in rows]), values=values)
+
+    def check(rows: list[tuple[str, np.ndarray]]) -> None:
+        jq.check_params(jax.tree.unflatten(sampler.treedef, sampler.leaves(draws(rows))))
+
+    try:
+        check(corners)
+    except ValueError:
+        for scenario, row in corners:  # the first corner that fails, for the message
             try:
-                jq.check_params(jax.tree.unflatten(sampler.treedef, sampler.leaves(draws)))
+                check([(scenario, row)])
             except ValueError as error:
-                where = f"with every sampled value at the {label} end of its range (scenario {scenario})"
-                raise ValueError(f"{where}: {error}") from None
+                raise ValueError(f"with {_corner(sampler.entries, row)} (scenario {scenario}): {error}") from None
+        raise
+
+
+def _corner(entries: list[SampleEntry], row: np.ndarray) -> str:
+    """'every sampled value at the low end of its range', or which entry is at which end."""
+    ends = ["low" if end == 0 else "high" for end in row]
+    if len(set(ends)) <= 1:
+        return f"every sampled value at the {ends[0] if ends else 'low'} end of its range"
+    return ", ".join(f"{e.column} at the {end} end" for e, end in zip(entries, ends, strict=True)) + " of their ranges"
