@@ -54,8 +54,7 @@ def main() -> int:
 
     import jaxquad as jq
     from jaxquad.io.gains_io import load_gains
-    from jaxquad.sweep.config import load_config
-    from jaxquad.sweep.sampling import make_sampler
+    from jaxquad.sweep import load_config, make_sampler
     from jaxquad.tune import report
     from jaxquad.tune.config import load_tune_config
     from jaxquad.tune.objective import sample_cost

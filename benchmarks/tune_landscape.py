@@ -40,8 +40,7 @@ def main() -> int:
     import jaxquad.plots  # noqa: F401  (Agg backend)
     from jaxquad._pytree import replace
     from jaxquad.io.gains_io import load_gains
-    from jaxquad.sweep.config import load_config
-    from jaxquad.sweep.sampling import sample_one
+    from jaxquad.sweep import load_config, sample_one
     from jaxquad.tune.config import load_tune_config
     from jaxquad.tune.problem import make_problem
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from jaxquad.cli import main
-from jaxquad.sweep.config import load_config
+from jaxquad.sweep import load_config
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
 BASE = {

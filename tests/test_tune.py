@@ -19,8 +19,7 @@ import jaxquad as jq
 from jaxquad._pytree import get_path
 from jaxquad.cli import main
 from jaxquad.io.gains_io import load_gains, save_gains
-from jaxquad.sweep.config import load_config
-from jaxquad.sweep.sampling import sample_one
+from jaxquad.sweep import load_config, sample_one
 from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
 from jaxquad.tune.problem import base_gains, make_problem, make_space, smoothing_offsets

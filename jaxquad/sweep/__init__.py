@@ -9,7 +9,7 @@ The sampler is public for other studies (the gain tuner):
 """
 
 from jaxquad.sweep.config import SweepConfig as SweepConfig
-from jaxquad.sweep.config import load_config as load_config
+from jaxquad.sweep.loading import load_config as load_config
 from jaxquad.sweep.sampling import make_sampler as make_sampler
 from jaxquad.sweep.sampling import sample as sample
 from jaxquad.sweep.sampling import sample_one as sample_one

@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     overrides = _overrides(args)
     enable_dtype(overrides.get("dtype") or toml_io.load(args.config, "sweep config").get("dtype", "float32"))
-    from jaxquad.sweep.config import load_config
+    from jaxquad.sweep.loading import load_config
     from jaxquad.sweep.runner import run_sweep
 
     config = load_config(args.config, overrides)

@@ -21,7 +21,7 @@ import jaxquad as jq
 from jaxquad import plots  # plots selects the Agg backend
 from jaxquad.io import run_io
 from jaxquad.sweep import storage
-from jaxquad.sweep.config import load_config
+from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import sample_one
 from jaxquad.sweep.summary import wilson
 from jaxquad.sweep.variants import with_variant

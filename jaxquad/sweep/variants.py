@@ -21,12 +21,17 @@ integral action, so constant disturbances leave steady-state errors.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._pytree import replace
-from jaxquad.model.params import Params, Switches
+from jaxquad.model.params import Params
+from jaxquad.model.switches import Switches
 
+# A variant is a name and its values of the Switches leaves (do, aux, adapt), in that order: a new
+# variant is a new row here (sweep configs accept every name of this table).
 VARIANTS: dict[str, tuple[float, float, float]] = {
     "full": (1.0, 1.0, 1.0),
     "no_do": (0.0, 1.0, 1.0),
@@ -34,7 +39,8 @@ VARIANTS: dict[str, tuple[float, float, float]] = {
     "no_adapt": (1.0, 1.0, 0.0),
     "pd": (0.0, 0.0, 0.0),
 }
-SWITCHES = ("switches.do", "switches.aux", "switches.adapt")
+_NAMES = tuple(f.name for f in dataclasses.fields(Switches))
+SWITCHES = tuple(f"switches.{name}" for name in _NAMES)
 
 
 def expand(leaves: list[np.ndarray], axes: list[int | None], names: list[str], variants: list[str], n: int):
@@ -60,4 +66,5 @@ def expand(leaves: list[np.ndarray], axes: list[int | None], names: list[str], v
 def with_variant(params: Params, variant: str) -> Params:
     """One (unbatched) Params with the switches of ``variant``."""
     dtype = params.switches.do.dtype
-    return replace(params, switches=Switches(*(jnp.asarray(v, dtype) for v in VARIANTS[variant])))
+    values = zip(_NAMES, VARIANTS[variant], strict=True)
+    return replace(params, switches=Switches(**{name: jnp.asarray(v, dtype) for name, v in values}))

@@ -45,7 +45,7 @@ def _best_so_far(values: list[float]) -> list[float]:
 
 def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True) -> int:
     """Run the whole pipeline of a tune config into ``out``."""
-    from jaxquad.sweep.config import load_config
+    from jaxquad.sweep import load_config
     from jaxquad.tune import baselines as gradient_free
     from jaxquad.tune import report
     from jaxquad.tune.problem import make_problem, reference_gains

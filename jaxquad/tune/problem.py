@@ -17,7 +17,8 @@ from jaxquad.io.gains_io import gains_from_dict, load_gains
 from jaxquad.model.params import Gains, Params
 from jaxquad.sim import layout
 from jaxquad.sim.rollout import Horizon
-from jaxquad.sweep.config import SweepConfig, load_config
+from jaxquad.sweep.config import SweepConfig
+from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig
 from jaxquad.tune.objective import Weights, aggregate, batch_metrics, objective, sample_cost

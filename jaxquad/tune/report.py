@@ -23,7 +23,8 @@ from jaxquad.model.params import Gains  # noqa: E402
 from jaxquad.sim.metrics import LIMIT_NAMES  # noqa: E402
 from jaxquad.sim.rollout import Horizon  # noqa: E402
 from jaxquad.sweep import report as sweep_report  # noqa: E402
-from jaxquad.sweep.config import SweepConfig, load_config  # noqa: E402
+from jaxquad.sweep.config import SweepConfig  # noqa: E402
+from jaxquad.sweep.loading import load_config  # noqa: E402
 from jaxquad.sweep.sampling import make_sampler  # noqa: E402
 from jaxquad.sweep.summary import wilson  # noqa: E402
 from jaxquad.tune.config import TuneConfig  # noqa: E402
