@@ -1,9 +1,12 @@
 """jaxquad: a differentiable, vectorised JAX simulator of an adaptive sliding-mode quadrotor
 controller under input saturation and disturbances (SPEC.md).
 
-The core is pure JAX: :func:`make` builds the parameter pytree of a preset and scenario,
-:func:`simulate_metrics` / :func:`simulate` / :func:`simulate_batch` run it, and everything in
-``Params`` can be batched with ``vmap`` or differentiated with ``grad``.
+The core is pure JAX: :func:`make` builds the parameter pytree of a preset and scenario
+(:func:`build_params` with gains, a disturbance and values by path), :func:`simulate_metrics` /
+:func:`simulate` / :func:`simulate_batch` run it, and everything in ``Params`` can be batched with
+``vmap`` or differentiated with ``grad``. The studies are subpackages with one ``run`` each:
+:mod:`jaxquad.sweep`, :mod:`jaxquad.tune`, :mod:`jaxquad.attack`; :mod:`jaxquad.runs` writes single
+runs; :mod:`jaxquad.cli` is the command line over all of them.
 """
 
 from jaxquad._pytree import get_path as get_path
@@ -18,6 +21,7 @@ from jaxquad.model.params import Gains as Gains
 from jaxquad.model.params import Params as Params
 from jaxquad.model.presets import PRESETS as PRESETS
 from jaxquad.model.presets import SCENARIOS as SCENARIOS
+from jaxquad.model.presets import build_params as build_params
 from jaxquad.model.presets import make as make
 from jaxquad.model.presets import table2_gains as table2_gains
 from jaxquad.model.reference import FunctionReference as FunctionReference

@@ -1,7 +1,6 @@
 """``jaxquad attack`` end to end on a tiny problem: the ascent climbs, the budgets are equal, the
 saved worst cases respect the bounds and replay to the reported metric, ``--gains`` works."""
 
-import argparse
 import json
 import subprocess
 import sys
@@ -11,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxquad.attack import cli as attack_cli
+from jaxquad.cli import main
 from jaxquad.io.disturbance_io import load_disturbance
 from jaxquad.io.gains_io import save_gains
 from jaxquad.model import disturbance
@@ -44,13 +43,10 @@ def attack(tmp_path_factory):
     folder = tmp_path_factory.mktemp("attack")
     (folder / "tiny.toml").write_text(CONFIG)
     save_gains(table2_gains(), folder / "table2.toml")
-    parser = argparse.ArgumentParser()
-    attack_cli.add_arguments(parser)
-    args = parser.parse_args(
-        [str(folder / "tiny.toml"), "--out", str(folder / "out"), "--T", str(T), "--gains", str(folder / "table2.toml"),
-         "--no-progress", "--save-every", "20", *SETS]
-    )  # fmt: skip
-    assert attack_cli.run(args) == 0
+    assert main(
+        ["attack", str(folder / "tiny.toml"), "--out", str(folder / "out"), "--T", str(T),
+         "--gains", str(folder / "table2.toml"), "--no-progress", "--save-every", "20", *SETS]
+    ) == 0  # fmt: skip
     return folder, json.loads((folder / "out" / "report.json").read_text())
 
 

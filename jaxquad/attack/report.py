@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import jaxquad as jq
-from jaxquad import plots
+from jaxquad import runs
 from jaxquad.attack.family import Bounds, to_disturbance
 from jaxquad.attack.search import Result
 from jaxquad.io import run_io
@@ -34,9 +34,7 @@ def replay(params: Params, path: Path, horizon: jq.Horizon, out: Path | None, ti
     if out is None:
         return run_io.metrics_dict(jq.simulate_metrics(replayed, horizon))
     metrics, traj = jq.simulate(replayed, horizon, save_every)
-    record = run_io.write_run(out, metrics, traj, replayed)
-    plots.save_run_figures(run_io.trajectory_arrays(traj, replayed), record, out, title)
-    return record
+    return runs.save(out, metrics, traj, replayed, title)
 
 
 def method_record(result: Result, replayed: dict, surrogate: str, file: str) -> dict:

@@ -8,18 +8,24 @@ estimates, and a 5 N clip of du_pos.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad._pytree import get_path, set_path
 from jaxquad.model import disturbance, reference
 from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.attitude_loop import AttitudeGains
 from jaxquad.model.command_filter import FilterGains
-from jaxquad.model.params import Gains, Nominal, Params, Switches, Thresholds
+from jaxquad.model.disturbance import Disturbance
+from jaxquad.model.params import Gains, Nominal, Params, Thresholds
 from jaxquad.model.plant import Plant, PlantState
 from jaxquad.model.position_loop import PositionGains
 from jaxquad.model.saturation import Limits
+from jaxquad.model.switches import Switches
 
 PRESETS = ("default", "paper")
 SCENARIOS = ("A", "B")
@@ -118,3 +124,33 @@ def make(
             blowup=_arr(1e8, dtype),
         ),
     )
+
+
+def build_params(
+    preset: str = "default",
+    scenario: str = "A",
+    dtype: str | jnp.dtype = "float64",
+    *,
+    gains: Gains | None = None,
+    disturbance: Disturbance | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> Params:
+    """:func:`make` with a gain set, a disturbance replacing the scenario's, and ``overrides``: values
+    by parameter path, e.g. ``{"plant.m": 2.4, "limits.tau_max": [5, 5, 5]}`` (a scalar fills an
+    array leaf; paths as :func:`jaxquad.leaf_paths` lists them). A bad path or shape raises
+    ``ValueError`` here; the values are checked where the parameters are run (``jq.simulate*``)."""
+    params = make(preset, scenario, dtype, gains=gains)
+    if disturbance is not None:
+        params = set_path(params, "disturbance", disturbance)
+    for path, value in (overrides or {}).items():
+        try:
+            current = get_path(params, path)
+        except KeyError as error:
+            raise ValueError(f"override {path} = {value!r}: {error.args[0]}") from None
+        new = jnp.asarray(value, current.dtype)
+        if new.shape != current.shape and new.ndim:
+            raise ValueError(
+                f"override {path} = {value!r}: {path} has shape {tuple(current.shape)}, got {tuple(new.shape)}"
+            )
+        params = set_path(params, path, jnp.broadcast_to(new, current.shape))
+    return params

@@ -95,3 +95,19 @@ def stack(samples: list[Params]) -> tuple[Params, Params]:
             leaves.append(jnp.stack(column))
             axes.append(0)
     return jax.tree.unflatten(structure, leaves), jax.tree.unflatten(structure, axes)
+
+
+def simulate_timed(
+    params: Params, horizon: Horizon = DEFAULT_HORIZON, save_every: int = 10
+) -> tuple[Metrics, Trajectory, dict[str, float]]:
+    """:func:`simulate` with its compile and run times measured apart: (metrics, trajectory,
+    {"compile_s", "run_s"}) in s."""
+    import time
+
+    check_params(params)
+    check_horizon(horizon.T, horizon.dt, save_every)
+    start = time.perf_counter()
+    compiled = _trajectory.lower(params, horizon=horizon, save_every=save_every).compile()
+    compiled_at = time.perf_counter()
+    metrics, traj = jax.block_until_ready(compiled(params))
+    return metrics, traj, {"compile_s": compiled_at - start, "run_s": time.perf_counter() - compiled_at}

@@ -18,8 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import jaxquad as jq
-from jaxquad import plots  # plots selects the Agg backend
-from jaxquad.io import run_io
+from jaxquad import runs  # runs imports plots, which selects the Agg backend
 from jaxquad.sweep import storage
 from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import sample_one
@@ -188,9 +187,7 @@ def resimulate_worst(out: str | Path, k: int, variants: list[str] | None = None)
             params = with_variant(sample_one(config, index), variant)
             metrics, traj = jq.simulate(params, config.horizon, save_every)
             folder = out / "worst" / f"{variant}_sample{index}"
-            record = run_io.write_run(folder, metrics, traj, params)
-            title = f"{config.name}: sample {index}, {variant}"
-            plots.save_run_figures(run_io.trajectory_arrays(traj, params), record, folder, title)
+            record = runs.save(folder, metrics, traj, params, f"{config.name}: sample {index}, {variant}")
             row = np.flatnonzero((table["sample"] == index) & (table["variant"] == variant))[0]
             records.append({
                 "variant": variant, "sample": index, "folder": str(folder.relative_to(out)),

@@ -139,13 +139,15 @@ class TuneConfig(_Strict):
         return path if path.is_absolute() else Path(self.base_dir) / path
 
 
-def load_tune_config(source: str | Path | dict) -> TuneConfig:
-    """Read and validate a tuning config (a TOML path or a mapping)."""
+def load_tune_config(source: str | Path | dict, overrides: dict | None = None) -> TuneConfig:
+    """Read and validate a tuning config (a TOML path or a mapping); ``overrides`` replace top-level
+    keys (e.g. {"steps": 5})."""
     if isinstance(source, dict):
         data, where = dict(source), "tune config"
     else:
         data, where = toml_io.load(source, "tune config"), f"tune config {str(source)!r}"
         data["base_dir"] = str(Path(source).parent)
+    data.update(overrides or {})
     try:
         return TuneConfig.model_validate(data)
     except pydantic.ValidationError as error:

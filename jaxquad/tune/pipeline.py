@@ -1,9 +1,11 @@
-"""``jaxquad tune CONFIG --out DIR``: gradient tuning, the gradient-free baselines at
-``budget_factor`` times its rollouts, tuned gains files, report.json and figures."""
+"""A tuning run from its config to its folder, as ``jaxquad tune`` runs it: the gradient tuner
+(:mod:`jaxquad.tune.train`), the gradient-free baselines at ``budget_factor`` times its rollouts
+(:mod:`jaxquad.tune.baselines`), the tuned gains files, the held-out comparison
+(:mod:`jaxquad.tune.report`), report.json and the figures."""
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import hashlib
 import json
 import time
@@ -12,45 +14,44 @@ from pathlib import Path
 import numpy as np
 
 from jaxquad.io.gains_io import save_gains
+from jaxquad.model.params import Gains
+from jaxquad.sweep.loading import load_config
+from jaxquad.tune import baselines as gradient_free
+from jaxquad.tune import report
+from jaxquad.tune.config import TuneConfig
+from jaxquad.tune.problem import Problem, make_problem, reference_gains
+from jaxquad.tune.train import gradient_tune
 
 REPORT_KEYS = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_rmse_p95", "pos_ultimate_mean",
                "pos_ultimate_p95", "sat_fraction_mean", "diverged", "failures")  # fmt: skip
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="tune config (TOML), e.g. tuning/robust.toml")
-    parser.add_argument("--out", type=Path, required=True, help="output folder (checkpoints, gains, report)")
-    parser.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
-    parser.add_argument("--steps", type=int, help="override the config's number of Adam steps")
-    parser.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
-    parser.add_argument("--report-samples", type=int, help="override held-out samples per scenario")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """A finished tuning run: the training problem, the gain sets compared (``table2``, ``start``
+    when tuning began elsewhere, ``gradient`` and each baseline's best), the gradient's history,
+    each method's best objective against rollouts, the held-out results per
+    ``"<distribution>/<scenario>"`` and gain set (:func:`jaxquad.tune.report.evaluate`), and
+    what report.json holds."""
 
-
-def run(args: argparse.Namespace) -> int:
-    from jaxquad.tune.config import load_tune_config
-
-    config = load_tune_config(args.config)
-    overrides = {k: v for k, v in (("steps", args.steps), ("report_samples", args.report_samples)) if v is not None}
-    for key, value in overrides.items():
-        if value < 1:
-            raise ValueError(f"--{key.replace('_', '-')} = {value}: must be >= 1")
-    config = config.model_copy(update=overrides)
-    return tune(config, args.out, args.resume, not args.no_baselines, progress=not args.quiet)
+    problem: Problem
+    gains: dict[str, Gains]
+    history: list[dict]
+    curves: dict[str, tuple[list[int], list[float]]]
+    held_out: dict[str, dict[str, dict]]
+    report: dict
 
 
 def _best_so_far(values: list[float]) -> list[float]:
     return np.minimum.accumulate(np.asarray(values, np.float64)).tolist()
 
 
-def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True) -> int:
-    """Run the whole pipeline of a tune config into ``out``."""
-    from jaxquad.sweep import load_config
-    from jaxquad.tune import baselines as gradient_free
-    from jaxquad.tune import report
-    from jaxquad.tune.problem import make_problem, reference_gains
-    from jaxquad.tune.train import gradient_tune
-
+def run(
+    config: TuneConfig, out: str | Path, *, resume: bool = False, baselines: bool = True, progress: bool = True
+) -> Result:
+    """Tune ``config`` into ``out``: checkpoints (``resume`` continues them exactly), tuned_gains.toml
+    (and random_search_gains.toml, cma_es_gains.toml with ``baselines``), report.json and figures."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config_hash = hashlib.sha256(config.model_dump_json().encode()).hexdigest()
     problem = make_problem(config)
@@ -110,21 +111,4 @@ def tune(config, out: Path, resume: bool, baselines: bool, progress: bool = True
         "wall_s": time.perf_counter() - start,
     }
     (out / "report.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _print(summary)
-    return 0
-
-
-def _print(summary: dict) -> None:
-    from jaxquad.tune import report
-
-    for key, results in summary["held_out"].items():
-        print(f"\nheld-out {key}:")
-        print(f"  {'gains':15s} {'success':>8s} {'95% CI':>17s} {'rmse mean':>10s} {'ult p95':>9s} {'sat':>6s}")
-        for name, r in results.items():
-            ci = f"[{r['success_ci95'][0]:.3f}, {r['success_ci95'][1]:.3f}]"
-            print(f"  {name:15s} {r['success_rate']:8.3f} {ci:>17s} {r['pos_rmse_mean']:10.4f} "
-                  f"{r['pos_ultimate_p95']:9.4f} {r['sat_fraction_mean']:6.3f}")  # fmt: skip
-        for name, r in results.items():
-            print(f"  {name}: {report.failure_line(r['failures'])}")
-    for name, m in summary["methods"].items():
-        print(f"{name}: rollouts {m['rollouts']}, wall {m['wall_s']:.0f} s, objective {m['objective']:.5g}")
+    return Result(problem, gain_sets, history, curves, held, summary)

@@ -5,9 +5,10 @@
     jaxquad sweep --report DIR [--worst K]
 
 The first writes DIR/results.parquet (one row per sample and variant), summary.json,
-summary.md and the figures in DIR/plots, and prints the summary; the second rebuilds the
-summary and the figures from DIR's Parquet table without simulating (``--worst K``
-re-simulates the K worst samples of each variant with their trajectories).
+summary.md and the figures in DIR/plots, and prints the summary (``jaxquad.sweep.run``); the
+second rebuilds the summary and the figures from DIR's Parquet table without simulating
+(``jaxquad.sweep.rebuild``; ``--worst K`` re-simulates the K worst samples of each variant with
+their trajectories).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-from jaxquad.cli import enable_dtype
+from jaxquad.cli import options
 from jaxquad.io import toml_io
 
 
@@ -61,46 +62,39 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--report takes only --worst and --no-plots")
 
 
-def _report(out: Path, worst: int, plots: bool) -> None:
-    from jaxquad.sweep import report, summary
-
-    result = summary.write_summary(out)
-    print(summary.format_table(result))
-    written = ["summary.json", "summary.md"]
-    if plots:
-        written += [str(p.relative_to(out)) for p in report.write_plots(out)]
-    if worst:
-        for r in report.resimulate_worst(out, worst):
-            print(
-                f"  worst {r['variant']} sample {r['sample']}: pos_ultimate {r['pos_ultimate_resimulated']:.4g} m "
-                f"re-simulated ({r['pos_ultimate_table']:.4g} in the table) -> {r['folder']}/"
-            )
-        written.append("worst/")
-    print(f"wrote {out}/: {', '.join(written)}")
-
-
 def run(args: argparse.Namespace) -> int:
     _check(args)
     if args.distributed:
         import jax
 
         jax.distributed.initialize()
+    # 64-bit mode before anything is read: the gains a config names are read in its dtype
+    report = dict(figures=not args.no_plots, worst=args.worst)
     if args.report is not None:
         manifest = args.report / "manifest.json"
         if not manifest.exists():
             raise ValueError(f"--report {str(args.report)!r}: not a sweep folder (no manifest.json)")
-        enable_dtype(json.loads(manifest.read_text())["config"]["dtype"])
-        _report(args.report, args.worst, not args.no_plots)
+        options.enable_dtype(json.loads(manifest.read_text())["config"]["dtype"])
+    else:
+        overrides = _overrides(args)
+        options.enable_dtype(
+            overrides.get("dtype") or toml_io.load(args.config, "sweep config").get("dtype", "float32")
+        )
+    from jaxquad import sweep
+
+    if args.report is not None:
+        result = sweep.rebuild(args.report, **report)
+    else:
+        flags = dict(resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
+        result = sweep.run(sweep.load_config(args.config, overrides), args.out, **flags, **report)
+    if result is None:  # not process 0 of a multi-host run
         return 0
-    overrides = _overrides(args)
-    enable_dtype(overrides.get("dtype") or toml_io.load(args.config, "sweep config").get("dtype", "float32"))
-    from jaxquad.sweep.loading import load_config
-    from jaxquad.sweep.runner import run_sweep
-
-    config = load_config(args.config, overrides)
-    run_sweep(config, args.out, resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
-    import jax
-
-    if jax.process_index() == 0:
-        _report(args.out, args.worst, not args.no_plots)
+    print(sweep.format_table(result.summary))
+    for r in result.worst:
+        print(
+            f"  worst {r['variant']} sample {r['sample']}: pos_ultimate {r['pos_ultimate_resimulated']:.4g} m "
+            f"re-simulated ({r['pos_ultimate_table']:.4g} in the table) -> {r['folder']}/"
+        )
+    written = ["summary.json", "summary.md", *(str(p.relative_to(result.out)) for p in result.figures)]
+    print(f"wrote {result.out}/: {', '.join(written + (['worst/'] if args.worst else []))}")
     return 0

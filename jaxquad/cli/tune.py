@@ -1,0 +1,42 @@
+"""``jaxquad tune CONFIG --out DIR``: gradient tuning, the gradient-free baselines at
+``budget_factor`` times its rollouts, tuned gains files, report.json and figures
+(``jaxquad.tune.run``); prints the held-out comparison."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from jaxquad.cli import options
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("config", type=Path, help="tune config (TOML), e.g. tuning/robust.toml")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (checkpoints, gains, report)")
+    parser.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
+    parser.add_argument("--steps", type=options.positive, help="override the config's number of Adam steps")
+    parser.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
+    parser.add_argument("--report-samples", type=options.positive, help="override held-out samples per scenario")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from jaxquad import tune
+
+    given = {"steps": args.steps, "report_samples": args.report_samples}
+    config = tune.load_tune_config(args.config, {k: v for k, v in given.items() if v is not None})
+    options.enable_dtype(config.dtype)
+    result = tune.run(config, args.out, resume=args.resume, baselines=not args.no_baselines, progress=not args.quiet)
+    summary = result.report
+    for key, results in summary["held_out"].items():
+        print(f"\nheld-out {key}:")
+        print(f"  {'gains':15s} {'success':>8s} {'95% CI':>17s} {'rmse mean':>10s} {'ult p95':>9s} {'sat':>6s}")
+        for name, r in results.items():
+            ci = f"[{r['success_ci95'][0]:.3f}, {r['success_ci95'][1]:.3f}]"
+            print(f"  {name:15s} {r['success_rate']:8.3f} {ci:>17s} {r['pos_rmse_mean']:10.4f} "
+                  f"{r['pos_ultimate_p95']:9.4f} {r['sat_fraction_mean']:6.3f}")  # fmt: skip
+        for name, r in results.items():
+            print(f"  {name}: {tune.failure_line(r['failures'])}")
+    for name, m in summary["methods"].items():
+        print(f"{name}: rollouts {m['rollouts']}, wall {m['wall_s']:.0f} s, objective {m['objective']:.5g}")
+    return 0

@@ -1,0 +1,78 @@
+"""A sweep from its config to its folder, as ``jaxquad sweep`` runs it: the chunked run
+(:mod:`jaxquad.sweep.runner`), then the summary, the figures and the worst samples re-simulated;
+and that report rebuilt from a finished folder alone.
+
+    result = jaxquad.sweep.run(load_config("sweeps/default.toml"))
+    result.table                      # pyarrow Table: one row per sample and variant
+    result.summary["variants"]["full"]["success_rate"]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+from pathlib import Path
+
+import jax
+import numpy as np
+import pyarrow as pa
+
+from jaxquad.sweep import report, storage, summary
+from jaxquad.sweep.config import SweepConfig
+from jaxquad.sweep.runner import run_sweep
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """A finished sweep: its folder, its summary (what summary.json holds), the figures written
+    and the re-simulated worst samples (worst/worst.json)."""
+
+    out: Path
+    summary: dict
+    figures: list[Path]
+    worst: list[dict]
+
+    @property
+    def table(self) -> pa.Table:
+        """results.parquet: one row per sample and variant, every sampled value and every metric."""
+        return storage.read_results(self.out)
+
+    @property
+    def sampled(self) -> list[str]:
+        """The sampled columns (the scenario first)."""
+        return list(storage.read_manifest(self.out)["columns"])
+
+    def columns(self, names: list[str]) -> dict[str, np.ndarray]:
+        """Some columns of the table as numpy arrays (strings as object arrays)."""
+        return storage.read_columns(self.out, names)
+
+
+def run(
+    config: SweepConfig,
+    out: str | Path | None = None,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = True,
+    figures: bool = True,
+    worst: int = 0,
+) -> Result | None:
+    """Run (or ``resume``) the sweep of ``config`` into ``out`` (a new temporary folder when None),
+    then write its summary, its figures (``figures``) and the ``worst`` worst samples of each
+    variant re-simulated. Ctrl-C stops after the chunk in flight (``resume`` continues). Returns
+    the :class:`Result`; None on the processes other than 0 of a multi-host run, which write nothing."""
+    out = Path(tempfile.mkdtemp(prefix=f"jaxquad_{config.name}_")) if out is None else Path(out)
+    run_sweep(config, out, resume=resume, overwrite=overwrite, progress=progress)
+    if jax.process_index() != 0:
+        return None
+    return rebuild(out, figures=figures, worst=worst)
+
+
+def rebuild(out: str | Path, *, figures: bool = True, worst: int = 0) -> Result:
+    """The summary (summary.json, summary.md), the figures (plots/) and the ``worst`` worst samples
+    of each variant re-simulated (worst/) of the finished sweep in ``out``, from its folder alone."""
+    out = Path(out)
+    result = summary.write_summary(out)
+    paths = report.write_plots(out) if figures else []
+    records = report.resimulate_worst(out, worst) if worst else []
+    return Result(out, result, paths, records)
