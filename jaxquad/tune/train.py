@@ -1,7 +1,9 @@
 """Gradient tuning: Adam (optax) on the raw gains through the whole rollout, with gradient
 clipping, a guard that skips (and logs) any step whose objective or gradient is not finite,
 optional backtracking, periodic validation, and checkpoints from which ``--resume`` continues
-exactly.
+exactly. The step is :func:`tuner`, a pair of pure ``init``/``update`` functions on a
+:class:`TuneState` NamedTuple (the optax shape) around any optax transformation and any gradient
+estimate (:mod:`jaxquad.tune.estimators` drives it too); :func:`gradient_tune` is the loop.
 
 Backtracking (``backtrack`` = f > 0): the objective of a closed loop that can fall into a limit
 cycle jumps where a sample crosses the edge of its basin, so a step can land far above the best
@@ -12,13 +14,13 @@ extra rollouts)."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
+import math
 import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -50,36 +52,86 @@ def _finite(tree) -> bool:
     return bool(all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(tree)))
 
 
-@dataclasses.dataclass
-class _State:
-    """Everything a resumed run needs: the iterate, Adam's state, the best iterate, the step
-    last taken from it, the step scale of backtracking and the history."""
+class TuneState(NamedTuple):
+    """The tuner's state, in the optax shape (:func:`tuner`'s ``update`` maps it to the next one):
+    the steps taken, the iterate, the optimiser's state, the iterate of the lowest objective so far
+    and that objective, the update last taken from it, and the step scale of backtracking."""
 
     step: int
     raw: Raw
-    opt_state: Any
+    opt_state: optax.OptState
     best: Raw
+    best_value: float
     best_step: Raw
     scale: float
-    history: list[dict]
 
 
-def save_checkpoint(out: Path, state: _State, config_hash: str) -> None:
-    """Write the optimiser's whole state and the best gains so far atomically (temporary file,
-    then rename)."""
+class Taken(NamedTuple):
+    """What one ``update`` did: the objective improved on the best, the step was skipped (objective
+    or gradient not finite), or the iterate was rejected (backtracking)."""
+
+    improved: bool
+    skipped: bool
+    rejected: bool
+
+
+class Tuner(NamedTuple):
+    """A pair of pure functions: ``init(raw) -> TuneState`` and
+    ``update(state, objective, gradient) -> (TuneState, Taken)``."""
+
+    init: Callable[[Raw], TuneState]
+    update: Callable[[TuneState, float, Raw], tuple[TuneState, Taken]]
+
+
+def tuner(opt: optax.GradientTransformation, backtrack: float = 0.0, tolerance: float = 0.1) -> Tuner:
+    """The tuner around any optax transformation ``opt``: each update takes the objective at the
+    iterate and its gradient (any estimate of it), skips the step when either is not finite,
+    tracks the best iterate, and with ``backtrack`` = f > 0 answers an iterate worse than the best
+    by more than ``tolerance`` (relative) with the best plus f times the step last taken from it,
+    every later step scaled by f too."""
+
+    def init(raw: Raw) -> TuneState:
+        return TuneState(0, raw, opt.init(raw), raw, math.inf, jax.tree.map(jnp.zeros_like, raw), 1.0)
+
+    def update(state: TuneState, value: float, grads: Raw) -> tuple[TuneState, Taken]:
+        improved = bool(np.isfinite(value) and value < state.best_value)
+        skipped = not (np.isfinite(value) and _finite(grads))
+        rejected = backtrack > 0 and state.step > 0 and not (value <= state.best_value * (1 + tolerance))
+        best, best_value = (state.raw, value) if improved else (state.best, state.best_value)
+        raw, opt_state, best_step, scale = state.raw, state.opt_state, state.best_step, state.scale
+        if rejected:
+            scale *= backtrack
+            best_step = jax.tree.map(lambda d: backtrack * d, best_step)
+            raw = optax.apply_updates(best, best_step)
+        elif not skipped:
+            with jax.numpy_dtype_promotion("standard"):  # optax mixes Python scalars with int32 step counts
+                updates, opt_state = opt.update(grads, opt_state, raw)
+                updates = jax.tree.map(lambda u: scale * u, updates)
+            if improved:
+                best_step = updates
+            raw = optax.apply_updates(raw, updates)
+        state = TuneState(state.step + 1, raw, opt_state, best, best_value, best_step, scale)
+        return state, Taken(improved, skipped, rejected)
+
+    return Tuner(init, update)
+
+
+def save_checkpoint(out: Path, state: TuneState, history: list[dict], config_hash: str) -> None:
+    """Write the tuner's whole state, the history and the best gains so far atomically (temporary
+    file, then rename)."""
     arrays = {f"raw/{k}": np.asarray(v) for k, v in state.raw.items()}
     arrays |= {f"best/{k}": np.asarray(v) for k, v in state.best.items()}
     arrays |= {f"best_step/{k}": np.asarray(v) for k, v in state.best_step.items()}
     arrays |= {f"opt/{i}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(state.opt_state))}
-    meta = json.dumps({"step": state.step, "scale": state.scale, "history": state.history, "config_hash": config_hash})
+    meta = json.dumps({"step": state.step, "scale": state.scale, "history": history, "config_hash": config_hash})
     tmp = out / (CHECKPOINT + ".tmp.npz")
     np.savez(tmp, meta=np.asarray(meta), **arrays)
     os.replace(tmp, out / CHECKPOINT)
 
 
-def load_checkpoint(out: Path, like: _State, config_hash: str) -> _State:
-    """The state saved by :func:`save_checkpoint` (``like`` gives dtypes and structure);
-    refuses a checkpoint of another config."""
+def load_checkpoint(out: Path, like: TuneState, config_hash: str) -> tuple[TuneState, list[dict]]:
+    """The state and history saved by :func:`save_checkpoint` (``like`` gives dtypes and
+    structure); refuses a checkpoint of another config."""
     with np.load(out / CHECKPOINT) as data:
         meta = json.loads(str(data["meta"]))
         if meta["config_hash"] != config_hash:
@@ -90,8 +142,10 @@ def load_checkpoint(out: Path, like: _State, config_hash: str) -> _State:
         }
         leaves, treedef = jax.tree.flatten(like.opt_state)
         opt_state = jax.tree.unflatten(treedef, [jnp.asarray(data[f"opt/{i}"], x.dtype) for i, x in enumerate(leaves)])
-    return _State(meta["step"], arrays["raw"], opt_state, arrays["best"], arrays["best_step"], meta["scale"],
-                  meta["history"])  # fmt: skip
+    history = meta["history"]
+    state = TuneState(meta["step"], arrays["raw"], opt_state, arrays["best"], _lowest(history), arrays["best_step"],
+                      meta["scale"])  # fmt: skip
+    return state, history
 
 
 def gradient_tune(
@@ -103,18 +157,19 @@ def gradient_tune(
     validate: Callable[[Raw], float] | None = None,
     progress: bool = True,
 ) -> tuple[Raw, float, list[dict]]:
-    """Run ``config.steps`` Adam steps; returns the raw gains of the lowest training objective
-    seen (the objective of a chaotic closed loop is not monotone along the iterates), its value
-    and the per-step history (objective, gradient norm, skipped, rollouts, wall time,
-    validation success rate)."""
+    """Run ``config.steps`` steps of the :func:`tuner` of :func:`optimizer` (jitted) on the
+    pathwise gradient; returns the raw gains of the lowest training objective seen (the
+    objective of a chaotic closed loop is not monotone along the iterates), its value and the
+    per-step history (objective, gradient norm, skipped, rollouts, wall time, validation
+    success rate)."""
     opt = optimizer(config)
-    raw = problem.space.raw(problem.base)
-    state = _State(0, raw, opt.init(raw), raw, jax.tree.map(jnp.zeros_like, raw), 1.0, [])
+    steps = tuner(optax.GradientTransformation(opt.init, jax.jit(opt.update)), config.backtrack,
+                  config.backtrack_tolerance)  # fmt: skip
+    state, history = steps.init(problem.space.raw(problem.base)), []
     if (out / CHECKPOINT).exists():
         if not resume:
             raise ValueError(f"{out / CHECKPOINT} exists: pass --resume to continue it, or choose another --out")
-        state = load_checkpoint(out, state, config_hash)
-    update = jax.jit(opt.update)
+        state, history = load_checkpoint(out, state, config_hash)
     n = problem.n_samples
     bar = tqdm(range(state.step, config.steps), initial=state.step, total=config.steps, desc="gradient",
                disable=not progress)  # fmt: skip
@@ -122,44 +177,27 @@ def gradient_tune(
         t0 = time.perf_counter()
         (value, metrics), grads = problem.value_and_grad(state.raw, problem.params)
         value = float(value)
-        lowest = _lowest(state.history)
-        improved = np.isfinite(value) and value < lowest
-        skipped = not (np.isfinite(value) and _finite(grads))
-        rejected = config.backtrack > 0 and step > 0 and not (value <= lowest * (1 + config.backtrack_tolerance))
-        grad_norm = float(optax.tree.norm(grads)) if not skipped else float("nan")
-        if improved:
-            state.best = state.raw
-        if rejected:
-            state.scale *= config.backtrack
-            state.best_step = jax.tree.map(lambda d: config.backtrack * d, state.best_step)
-            state.raw = optax.apply_updates(state.best, state.best_step)
-        elif not skipped:
-            with jax.numpy_dtype_promotion("standard"):  # optax mixes Python scalars with int32 step counts
-                updates, state.opt_state = update(grads, state.opt_state, state.raw)
-                updates = jax.tree.map(lambda u: state.scale * u, updates)
-            if improved:
-                state.best_step = updates
-            state.raw = optax.apply_updates(state.raw, updates)
+        state, taken = steps.update(state, value, grads)
+        grad_norm = float(optax.tree.norm(grads)) if not taken.skipped else float("nan")
         row = {
-            "step": step, "objective": value, "grad_norm": grad_norm, "skipped": skipped, "rejected": rejected,
-            "scale": state.scale, "train_success": float(np.mean(np.asarray(metrics.success))),
-            "rollouts": (state.history[-1]["rollouts"] if state.history else 0) + n,
-            "wall_s": (state.history[-1]["wall_s"] if state.history else 0.0) + time.perf_counter() - t0,
+            "step": step, "objective": value, "grad_norm": grad_norm, "skipped": taken.skipped,
+            "rejected": taken.rejected, "scale": state.scale,
+            "train_success": float(np.mean(np.asarray(metrics.success))),
+            "rollouts": (history[-1]["rollouts"] if history else 0) + n,
+            "wall_s": (history[-1]["wall_s"] if history else 0.0) + time.perf_counter() - t0,
         }  # fmt: skip
-        if skipped:
+        if taken.skipped:
             tqdm.write(f"step {step}: objective or gradient not finite, update skipped")
         if validate is not None and ((step + 1) % config.validate_every == 0 or step + 1 == config.steps):
             row["validation_success"] = validate(state.raw)
-        state.history.append(row)
-        state.step = step + 1
+        history.append(row)
         bar.set_postfix(objective=f"{value:.4g}", grad=f"{grad_norm:.3g}", success=f"{row['train_success']:.2f}")
         if (step + 1) % config.checkpoint_every == 0 or step + 1 == config.steps:
-            save_checkpoint(out, state, config_hash)
-    raw, best, history = state.raw, state.best, state.history
-    final = float(problem.values({k: v[None] for k, v in raw.items()}, problem.params)[0])
-    if np.isfinite(final) and final < _lowest(history):
-        return raw, final, history
-    return best, _lowest(history), history
+            save_checkpoint(out, state, history, config_hash)
+    final = float(problem.values({k: v[None] for k, v in state.raw.items()}, problem.params)[0])
+    if np.isfinite(final) and final < state.best_value:
+        return state.raw, final, history
+    return state.best, state.best_value, history
 
 
 def _lowest(history: list[dict]) -> float:
