@@ -15,16 +15,46 @@ import resource
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 
-def parser(doc: str, quick: str, repeats: int = 3) -> argparse.ArgumentParser:
-    """The options every benchmark has: --quick (what it shrinks: ``quick``), --devices, --repeats."""
+def parser(doc: str, quick: str, repeats: int = 3, smoke: str = "") -> argparse.ArgumentParser:
+    """The options every benchmark has: --quick (what it shrinks: ``quick``), --devices, --repeats;
+    and, where ``smoke`` says what it shrinks to, --smoke (a tiny run that checks the script runs:
+    tests/test_benchmarks.py runs it; its numbers mean nothing)."""
     p = argparse.ArgumentParser(description=doc.splitlines()[0])
     p.add_argument("--quick", action="store_true", help=quick)
+    if smoke:
+        p.add_argument("--smoke", action="store_true", help=f"{smoke}; only checks that the script runs")
     p.add_argument("--devices", type=int, default=None, help="JAX CPU devices (default: one per core)")
     p.add_argument("--repeats", type=int, default=repeats)
     return p
+
+
+SMOKE_T = 0.05  # s: the horizon of every --smoke run
+SMOKE_SAMPLES = 2  # training and held-out samples of a --smoke tune config
+
+
+def smoke_tune_config(path: Path, folder: Path) -> Path:
+    """A copy of the tune config ``path`` for --smoke runs, written into ``folder``: its train and
+    validation sweeps cut to SMOKE_T seconds, SMOKE_SAMPLES samples everywhere, 2 steps."""
+    from jaxquad.io import toml_io
+    from jaxquad.sweep import load_config
+    from jaxquad.tune import load_tune_config
+
+    config = load_tune_config(path)
+    data = toml_io.load(path, "tune config")
+    for key in ("train", "validation"):
+        sweep = load_config(config.resolve(data[key])).to_dict() | {"T": SMOKE_T}
+        (folder / f"{key}.toml").write_text(toml_io.dumps(sweep))
+        data[key] = f"{key}.toml"
+    if "start" in data:
+        data["start"] = str(config.resolve(data["start"]).resolve())
+    data |= {"steps": 2, "warmup": 0, "checkpoint_every": 1, "validate_every": 1}
+    data |= dict.fromkeys(("train_samples", "validation_samples", "report_samples"), SMOKE_SAMPLES)
+    (folder / path.name).write_text(toml_io.dumps(data))
+    return folder / path.name
 
 
 def start(args: argparse.Namespace) -> dict[str, Any]:

@@ -38,7 +38,10 @@ def main() -> None:
     parser.add_argument("--T", type=float, default=20.0)
     parser.add_argument("--gains", type=Path, help="gains file instead of Table 2")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--smoke", action="store_true", help="2 restarts x 2 steps of 0.05 s; only checks that it runs")
     args = parser.parse_args()
+    if args.smoke:
+        args.restarts, args.steps, args.T = 2, 2, 0.05
 
     cfg = config.load_config(args.config)
     restarts = args.restarts or cfg.search.restarts

@@ -9,7 +9,8 @@ fixed-step RK4 at dt = 1 ms over the same horizon:
 * fast path (float32, float64): ``jq.simulate_batch`` (batch-minor, split over the cores);
 * naive vmap (float32, float64): ``jax.vmap`` of the straightforward closed loop
   (benchmarks/straightforward.py);
-* NumPy, vectorised over the batch (float64): benchmarks/numpy_spec.py;
+* NumPy, vectorised over the batch (float64): tests/numpy_spec.py, the independent implementation
+  the tests compare with;
 * diffrax (float64): ``diffrax.diffeqsolve`` with classical RK4 (its Butcher tableau in
   ``diffrax.AbstractERK``: diffrax ships no RK4) and a constant step on the
   batch's ``jq.derivative`` (vmapped); it saves |p - p_d| at every sample for the position
@@ -26,11 +27,13 @@ float64 value as a check that the work is the same (the maximum relative differe
 
 from __future__ import annotations
 
+import importlib.util
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parents[1] / "tests"))  # numpy_spec
 import _common  # noqa: E402
 
 HEADERS = [
@@ -145,7 +148,9 @@ def diffrax_solver(horizon, in_axes):
 
 
 def main() -> None:
-    parser = _common.parser(__doc__, "batch 256, T = 0.5 s, 2 scipy runs of 0.2 s")
+    parser = _common.parser(
+        __doc__, "batch 256, T = 0.5 s, 2 scipy runs of 0.2 s", smoke="batch 4, T = 0.05 s, 1 scipy run"
+    )
     parser.add_argument("--batch", type=int, default=None, help="default 1024 (256 with --quick)")
     parser.add_argument("--T", type=float, default=None, help="horizon (s); default 2 (0.5 with --quick)")
     parser.add_argument("--scipy-samples", type=int, default=None, help="runs for solve_ivp (default 4, 2 quick)")
@@ -157,9 +162,9 @@ def main() -> None:
 
     import jaxquad as jq
 
-    size = args.batch or (256 if args.quick else 1024)
-    horizon = jq.Horizon(args.T or (0.5 if args.quick else 2.0), 1e-3)
-    scipy_samples = args.scipy_samples or (2 if args.quick else 4)
+    size = args.batch or (4 if args.smoke else 256 if args.quick else 1024)
+    horizon = jq.Horizon(args.T or (_common.SMOKE_T if args.smoke else 0.5 if args.quick else 2.0), 1e-3)
+    scipy_samples = args.scipy_samples or (1 if args.smoke else 2 if args.quick else 4)
     scipy_horizon = jq.Horizon(min(horizon.T, 0.2 if args.quick else 0.5), horizon.dt)
     work = size * horizon.n_steps
     print(
@@ -177,10 +182,13 @@ def main() -> None:
             entries.append((name, dtype, first - run, run, work / run, out.pos_rmse))
             print(f"# {name} {dtype}: {work / run:.3g} sample-steps/s", flush=True)
     params, axes = batches["float64"]
-    solve = diffrax_solver(horizon, axes)
-    first, run, out = _common.timed(lambda: solve(params), args.repeats)
-    entries.append(("diffrax diffeqsolve RK4", "float64", first - run, run, work / run, out))
-    print(f"# diffrax: {work / run:.3g} sample-steps/s", flush=True)
+    if importlib.util.find_spec("diffrax") is None:
+        print("# diffrax: not installed (the bench extra: pip install -e '.[dev,bench]'), skipped", flush=True)
+    else:
+        solve = diffrax_solver(horizon, axes)
+        first, run, out = _common.timed(lambda: solve(params), args.repeats)
+        entries.append(("diffrax diffeqsolve RK4", "float64", first - run, run, work / run, out))
+        print(f"# diffrax: {work / run:.3g} sample-steps/s", flush=True)
     run, out = run_numpy(params, size, horizon)
     entries.append(("NumPy vectorised", "float64", None, run, work / run, out))
     print(f"# numpy: {work / run:.3g} sample-steps/s", flush=True)

@@ -115,7 +115,7 @@ def fma_ceiling(elements: int, dtype: str, chains: int, repeats: int) -> tuple[f
 
 
 def main() -> None:
-    parser = _common.parser(__doc__, "0.5 s horizon and smaller ceilings")
+    parser = _common.parser(__doc__, "0.5 s horizon and smaller ceilings", smoke="batch 8, T = 0.05 s, tiny ceilings")
     parser.add_argument("--batch", type=int, default=4096)
     args = parser.parse_args()
     _common.start(args)
@@ -124,8 +124,10 @@ def main() -> None:
 
     import jaxquad as jq
 
-    horizon = jq.Horizon(0.5 if args.quick else 2.0, 1e-3)
-    n_matmul, n_fma = (1024, 1 << 20) if args.quick else (2048, 1 << 22)
+    if args.smoke:
+        args.batch = 8
+    horizon = jq.Horizon(_common.SMOKE_T if args.smoke else 0.5 if args.quick else 2.0, 1e-3)
+    n_matmul, n_fma = (64, 1 << 12) if args.smoke else (1024, 1 << 20) if args.quick else (2048, 1 << 22)
     print(f"# fast path at batch {args.batch}, T = {horizon.T} s; ceilings: {len(jax.devices())} devices at once")
     costs, rows, ceilings = [], [], []
     for dtype in ("float32", "float64"):

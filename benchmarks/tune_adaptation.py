@@ -17,11 +17,12 @@ Table 2 gains with the adaptation gains gamma of both loops (position gamma1, at
 from __future__ import annotations
 
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine, parser, print_machine, table  # noqa: E402
+from _common import SMOKE_SAMPLES, machine, parser, print_machine, smoke_tune_config, table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FACTORS = (1.0, 0.5, 0.3, 0.1, 0.03, 0.01, 0.001, 0.0)
@@ -29,7 +30,8 @@ GAMMAS = ("position.gamma", "attitude.gamma")
 
 
 def main() -> int:
-    p = parser(__doc__, "2 Adam steps, 256 held-out samples per scenario", repeats=1)
+    p = parser(__doc__, "2 Adam steps, 256 held-out samples per scenario", repeats=1,
+               smoke="a tiny copy of the config, 2 factors, 2 Adam steps, 2 held-out samples")  # fmt: skip
     p.add_argument("--config", type=Path, default=ROOT / "tuning" / "robust.toml")
     p.add_argument("--factor", type=float, default=0.01)
     p.add_argument("--gamma-min", type=float, default=2e-4)
@@ -37,9 +39,12 @@ def main() -> int:
     p.add_argument("--steps", type=int, default=8)
     p.add_argument("--samples", type=int, default=1024)
     args = p.parse_args()
+    factors = FACTORS
+    if args.smoke:
+        args.config = smoke_tune_config(args.config, Path(tempfile.mkdtemp(prefix="smoke_")))
+        args.steps, args.samples, factors = 2, SMOKE_SAMPLES, (1.0, args.factor)
     print_machine(machine())  # as `jaxquad tune` runs it: one device, float32 unless the config says float64
 
-    import jax
     import numpy as np
     import optax
 
@@ -48,7 +53,7 @@ def main() -> int:
     from jaxquad.tune.config import load_tune_config
     from jaxquad.tune.objective import batch_metrics, sample_cost
     from jaxquad.tune.problem import make_problem
-    from jaxquad.tune.train import optimizer
+    from jaxquad.tune.train import optimizer, tuner
 
     config = load_tune_config(args.config)
     wide = {k: v.model_copy(update={"min": args.gamma_min}) for k, v in config.tune.items() if k in GAMMAS}
@@ -63,7 +68,7 @@ def main() -> int:
 
     # 1. the objective against the adaptation rate
     rows = []
-    for factor in FACTORS:
+    for factor in factors:
         m = batch_metrics(slowed(factor), problem.params, problem.in_axes, problem.horizon, False)
         cost = np.asarray(sample_cost(m, problem.weights), np.float64)
         rows.append([f"{factor:g}", f"{cost.mean():.4f}", f"{np.mean(np.asarray(m.success)):.3f}",
@@ -74,17 +79,14 @@ def main() -> int:
 
     # 2. the pathwise gradient and Adam from the slowed set
     opt = optimizer(config.model_copy(update={"schedule": "constant", "warmup": 0, "learning_rate": args.rate}))
-    raw = problem.space.raw(slowed(args.factor))
-    state, rows, best = opt.init(raw), [], np.inf
+    adam = tuner(opt)
+    state, rows = adam.init(problem.space.raw(slowed(args.factor))), []
     for step in range(2 if args.quick else args.steps):
         t0 = time.perf_counter()
-        (value, m), grads = problem.value_and_grad(raw, problem.params)
-        best = min(best, float(value))
-        rows.append([step, f"{float(value):.4f}", f"{best:.4f}", f"{float(optax.tree.norm(grads)):.3g}",
+        (value, m), grads = problem.value_and_grad(state.raw, problem.params)
+        state, _ = adam.update(state, float(value), grads)
+        rows.append([step, f"{float(value):.4f}", f"{state.best_value:.4f}", f"{float(optax.tree.norm(grads)):.3g}",
                      f"{np.mean(np.asarray(m.success)):.3f}", f"{time.perf_counter() - t0:.0f}"])  # fmt: skip
-        with jax.numpy_dtype_promotion("standard"):
-            updates, state = opt.update(grads, state, raw)
-        raw = optax.apply_updates(raw, updates)
     print(f"\n## 2. Adam (constant rate {args.rate}) on the pathwise gradient from gamma x {args.factor:g}, "
           f"gamma >= {args.gamma_min:g}\n")  # fmt: skip
     print(table(["step", "objective", "best", "|gradient|", "success", "s"], rows))

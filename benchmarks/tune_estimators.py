@@ -7,16 +7,13 @@ the objective ``jaxquad tune`` descends), three measurements:
    space of the reparametrisation (Table 2 -> the CMA-ES best, gradient-tuned -> CMA-ES).
 2. Inside the CMA-ES basin, from the point ``--inside`` of the way from the gradient-tuned set
    to the CMA-ES set, Adam at the constant rate ``--inside-rate`` on the tuner's own gradient
-   (clipped) and on the zeroth-order estimate below (sigma 0.1, with its smoothed objective).
+   (clipped) and on the zeroth-order estimate (sigma 0.1, with its smoothed objective).
 3. Estimators that see jumps, from Table 2, Adam until the plain run's budget of rollouts
-   (``steps`` x ``train_samples`` of the config, 2,560) is spent:
-   - zeroth order: sample i flies raw +- sigma eps_i (antithetic, eps_i ~ N(0, 1) per step),
-     g = mean_i (J_i(+) - J_i(-)) / (2 sigma) eps_i; 3 rollouts per sample and step (the
-     third gives the objective at the iterate, which picks the best one);
-   - mixed first/zeroth order (after Suh et al. 2022): sample i's pathwise gradient g_i at raw
-     where it predicts the finite difference to raw + sigma eps_i within ``--tol`` (relative),
-     else the zeroth-order term (J_i(+) - J_i) / sigma eps_i; 2 rollouts per sample and step
-     (one with a reverse pass, which also gives the objective).
+   (``steps`` x ``train_samples`` of the config, 2,560) is spent: the zeroth-order estimator
+   and the mixed first/zeroth-order one (perturbation ``--sigma``, trust tolerance ``--tol``).
+
+The estimators and the descent (the tuner's step around each optimiser) are the package's,
+:mod:`jaxquad.tune.estimators`, which defines them.
 
     python benchmarks/tune_estimators.py [--quick] [--out out/estimators]
 """
@@ -24,13 +21,14 @@ the objective ``jaxquad tune`` descends), three measurements:
 from __future__ import annotations
 
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine, parser, print_machine, table  # noqa: E402
+from _common import machine, parser, print_machine, smoke_tune_config, table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ZEROTH = [  # (sigma, learning rate, Adam b1, schedule)
@@ -42,7 +40,8 @@ ZEROTH = [  # (sigma, learning rate, Adam b1, schedule)
 
 
 def main() -> int:
-    p = parser(__doc__, "a budget of 256 rollouts, 1 step inside the basin", repeats=1)
+    p = parser(__doc__, "a budget of 256 rollouts, 1 step inside the basin", repeats=1,
+               smoke="a tiny copy of the config, 2-3 steps per estimator")  # fmt: skip
     p.add_argument("--config", type=Path, default=ROOT / "tuning" / "robust.toml")
     p.add_argument("--tuned", type=Path, default=ROOT / "gains" / "robust_tuned.toml")
     p.add_argument("--cma", type=Path, default=ROOT / "gains" / "robust_cma_es.toml")
@@ -53,9 +52,11 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=ROOT / "out" / "estimators")
     args = p.parse_args()
+    if args.smoke:
+        args.config = smoke_tune_config(args.config, Path(tempfile.mkdtemp(prefix="smoke_")))
+        args.out = Path(tempfile.mkdtemp(prefix="smoke_"))
     print_machine(machine())  # as `jaxquad tune` runs it: one device, float32 unless the config says float64
 
-    import jax
     import jax.numpy as jnp
     import matplotlib.pyplot as plt
     import numpy as np
@@ -64,24 +65,19 @@ def main() -> int:
     import jaxquad.plots  # noqa: F401  (Agg backend)
     from jaxquad.io.gains_io import load_gains
     from jaxquad.tune.config import load_tune_config
+    from jaxquad.tune.estimators import descend, estimators
     from jaxquad.tune.problem import make_problem
     from jaxquad.tune.train import optimizer
 
     config = load_tune_config(args.config)
     problem = make_problem(config)
     n, space = problem.n_samples, problem.space
-    budget = 256 if args.quick else config.steps * n
+    budget = 6 * n if args.smoke else 256 if args.quick else config.steps * n
     raws = {"Table 2": space.raw(problem.base)}
     for name, path in (("gradient", args.tuned), ("CMA-ES", args.cma)):
         raws[name] = space.raw(load_gains(path, config.dtype))
 
-    forward = jax.jit(lambda copies: problem.sample_costs(copies)[0])
-
-    def total(copies):  # (sum_i J_i, J_i): its gradient is every sample's own g_i
-        costs = problem.sample_costs(copies, remat=True)[0]
-        return jnp.sum(costs), costs
-
-    per_sample_grad = jax.jit(jax.value_and_grad(total, has_aux=True))
+    pathwise, zeroth, mixed = estimators(problem, tol=args.tol)
 
     def along(a, b, t):
         return {k: (1 - t) * a[k] + t * b[k] for k in a}
@@ -102,46 +98,6 @@ def main() -> int:
         print(f"{k}: highest {v[1:-1].max():.3g} at t = {ts[1:-1][np.argmax(v[1:-1])]:.2f}; lowest {v.min():.4f} "
               f"at t = {ts[np.argmin(v)]:.2f}; falling to it from t = {ts[_falling_from(v)]:.2f}")  # fmt: skip
 
-    # estimators: (raw, rng, sigma) -> (J_i at raw, gradient estimate, rollouts, diagnostic)
-    def zeroth(raw, rng, sigma):
-        eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
-        plus, minus = ({k: raw[k] + jnp.asarray(s * sigma * e, raw[k].dtype) for k, e in eps.items()} for s in (1, -1))
-        c0 = np.asarray(forward(problem.copies(raw)), np.float64)
-        cp, cm = np.asarray(forward(plus), np.float64), np.asarray(forward(minus), np.float64)
-        grads = {k: np.tensordot((cp - cm) / (2 * sigma), e, axes=1) / n for k, e in eps.items()}
-        return c0, grads, 3 * n, float(np.mean(cp + cm) / 2)  # the smoothed objective
-
-    def mixed(raw, rng, sigma):
-        (_, c0), g = per_sample_grad(problem.copies(raw))
-        c0 = np.asarray(c0, np.float64)
-        eps = {k: rng.standard_normal((n, *v.shape)) for k, v in raw.items()}
-        c1 = np.asarray(forward({k: raw[k] + jnp.asarray(sigma * e, raw[k].dtype) for k, e in eps.items()}), np.float64)
-        predicted = sigma * sum(np.sum(np.asarray(g[k], np.float64).reshape(n, -1) * e.reshape(n, -1), 1)
-                                for k, e in eps.items())  # fmt: skip
-        actual = c1 - c0
-        trusted = np.abs(predicted - actual) <= args.tol * np.abs(actual) + 1e-3 * c0
-        zo = np.where(trusted, 0.0, actual / sigma)
-        grads = {k: (np.tensordot(trusted.astype(float), np.asarray(g[k], np.float64), 1) + np.tensordot(zo, e, 1)) / n
-                 for k, e in eps.items()}  # fmt: skip
-        return c0, grads, 2 * n, int(trusted.sum())
-
-    def pathwise(raw, rng, sigma):
-        (value, _), grads = problem.value_and_grad(raw, problem.params)
-        return np.full(n, float(value)), grads, n, float(optax.tree.norm(grads))
-
-    def descend(estimator, sigma, opt, raw, steps):
-        """Adam steps from raw; per step (rollouts so far, objective at the iterate, diagnostic)."""
-        rng, state, spent, rows = np.random.default_rng(args.seed), opt.init(raw), 0, []
-        for _ in range(steps):
-            c0, grads, rollouts, info = estimator(raw, rng, sigma)
-            spent += rollouts
-            rows.append((spent, float(c0.mean()), info))
-            grads = {k: jnp.asarray(g, raw[k].dtype) for k, g in grads.items()}
-            with jax.numpy_dtype_promotion("standard"):
-                updates, state = opt.update(grads, state, raw)
-            raw = optax.apply_updates(raw, updates)
-        return rows
-
     def adam(rate, b1, schedule, steps):
         return optax.adam(optax.cosine_decay_schedule(rate, steps) if schedule == "cosine" else rate, b1=b1)
 
@@ -149,8 +105,9 @@ def main() -> int:
     start = along(raws["gradient"], raws["CMA-ES"], args.inside)
     rate = args.inside_rate
     inside = optimizer(config.model_copy(update={"schedule": "constant", "warmup": 0, "learning_rate": rate}))
-    path = descend(pathwise, 0.0, inside, start, 1 if args.quick else 5)
-    zo = descend(zeroth, 0.1, adam(rate, 0.9, "constant", 0), start, 2 if args.quick else 12)
+    short = args.quick or args.smoke
+    path = descend(pathwise, inside, start, 1 if short else 5, 0.0, args.seed)
+    zo = descend(zeroth, adam(rate, 0.9, "constant", 0), start, 2 if short else 12, 0.1, args.seed)
     print(f"\n## 2. From t = {args.inside} on the gradient -> CMA-ES line, Adam at constant rate {rate}\n")
     rows = [[k, f"{path[k][1]:.4f}" if k < len(path) else "", f"{path[k][2]:.3g}" if k < len(path) else "",
              f"{zo[k][1]:.4f}", f"{zo[k][2]:.4f}"] for k in range(len(zo))]  # fmt: skip
@@ -165,7 +122,7 @@ def main() -> int:
     results, curves = [], {}
     for name, estimator, sigma, per_step, make_optimizer in runs:
         steps, t0 = budget // per_step, time.perf_counter()
-        rows = descend(estimator, sigma, make_optimizer(steps), raws["Table 2"], steps)
+        rows = descend(estimator, make_optimizer(steps), raws["Table 2"], steps, sigma, args.seed)
         curve = np.array([(r, min(v for _, v, _ in rows[: i + 1])) for i, (r, _, _) in enumerate(rows)])
         curves[name] = curve
         at512 = min([b for r, b in curve if r <= 512], default=np.inf)

@@ -16,10 +16,11 @@
 from __future__ import annotations
 
 import sys
+import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine, parser, peak_rss_mib, print_machine, table  # noqa: E402
+from _common import SMOKE_SAMPLES, machine, parser, peak_rss_mib, print_machine, smoke_tune_config, table  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 GAIN_FILES = {
@@ -42,12 +43,15 @@ JUMP = 10.0  # a training sample jumps where its cost exceeds this multiple of i
 
 
 def main() -> int:
-    p = parser(__doc__, "256 held-out samples per scenario, coarser line scans", repeats=1)
+    p = parser(__doc__, "256 held-out samples per scenario, coarser line scans", repeats=1,
+               smoke="a tiny copy of the edge config, 2 held-out samples, 3-point scans")  # fmt: skip
     p.add_argument("--samples", type=int, default=1024)
     p.add_argument("--edge-config", type=Path, default=ROOT / "tuning" / "robust_slow_adaptation.toml")
     args = p.parse_args()
     print_machine(machine())  # as `jaxquad tune` runs it: one device, float32
-    samples = 256 if args.quick else args.samples
+    samples = SMOKE_SAMPLES if args.smoke else 256 if args.quick else args.samples
+    if args.smoke:
+        args.edge_config = smoke_tune_config(args.edge_config, Path(tempfile.mkdtemp(prefix="smoke_")))
 
     import jax.numpy as jnp
     import numpy as np
@@ -90,7 +94,7 @@ def main() -> int:
         return problem.sample_costs(problem.copies({k: raw0[k] + t * direction[k] for k in raw0}))
 
     norms = {g: float(np.sqrt(sum(np.sum(np.asarray(grad[k]) ** 2) for k in ks))) for g, ks in GROUPS.items()}
-    ts = np.linspace(0.0, 0.3, 16 if args.quick else 31)
+    ts = np.linspace(0.0, 0.3, 3 if args.smoke else 16 if args.quick else 31)
     rows = []
     for group, keys in GROUPS.items():
         direction = sign_on(keys)
@@ -130,7 +134,9 @@ def main() -> int:
 
     w = problem.weights
     rows = []
-    for t in np.linspace(0.0, 0.45, 10 if args.quick else 19):  # raw0 - t grad / |grad|, rounded as in RESULTS §9
+    for t in np.linspace(
+        0.0, 0.45, 2 if args.smoke else 10 if args.quick else 19
+    ):  # raw0 - t grad / |grad|, rounded as in RESULTS §9
         costs, m = problem.sample_costs(problem.copies({k: raw0[k] - t * grad[k] / norm for k in raw0}))
         mean = {k: float(np.mean(np.asarray(getattr(m, k), np.float64) ** 2)) for k in
                 ("pos_rmse", "pos_rmse_late", "du_pos_rms", "du_att_rms")}  # fmt: skip

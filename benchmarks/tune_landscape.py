@@ -14,22 +14,26 @@ along the line and the position error of the worst jumping sample on both sides 
 from __future__ import annotations
 
 import sys
+import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import parser, start  # noqa: E402
+from _common import parser, smoke_tune_config, start  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> int:
-    p = parser(__doc__, "11 steps instead of 41", repeats=1)
+    p = parser(__doc__, "11 steps instead of 41", repeats=1, smoke="a tiny copy of the config, 3 steps")
     p.add_argument("--config", type=Path, default=ROOT / "tuning" / "robust.toml")
     p.add_argument("--gains", type=Path, default=ROOT / "gains" / "robust_cma_es.toml")
     p.add_argument("--length", type=float, default=0.2, help="largest step (raw units, Euclidean)")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "landscape")
     args = p.parse_args()
     start(args)
+    if args.smoke:
+        args.config = smoke_tune_config(args.config, Path(tempfile.mkdtemp(prefix="smoke_")))
+        args.out = args.config.parent
 
     import jax
     import jax.numpy as jnp
@@ -62,7 +66,7 @@ def main() -> int:
     print(f"per-sample |dJ_i/d raw| / J_i: median {q[0]:.3g}, p90 {q[1]:.3g}, max {q[2]:.3g}; "
           f"|mean gradient| {length:.3g}")  # fmt: skip
 
-    steps = np.linspace(0.0, args.length, 11 if args.quick else 41)
+    steps = np.linspace(0.0, args.length, 3 if args.smoke else 11 if args.quick else 41)
     rows, all_costs = [], []
     for s in steps:
         c, m = forward(problem.copies({k: raw[k] + s * direction[k] for k in raw}))

@@ -1,19 +1,14 @@
-"""Agreement with an independent NumPy implementation of SPEC.md (benchmarks/numpy_spec.py,
+"""Agreement with an independent NumPy implementation of SPEC.md (tests/numpy_spec.py,
 written from the spec alone): same vector field at random states, same metrics."""
-
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import numpy_spec
 import pytest
 from jax.flatten_util import ravel_pytree
 
 import jaxquad as jq
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import numpy_spec  # noqa: E402
 
 CASES = [(preset, scenario) for preset in jq.PRESETS for scenario in jq.SCENARIOS]
 

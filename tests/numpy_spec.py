@@ -12,7 +12,7 @@ Parameters are a dict. Scalar entries are floats, per-axis entries arrays of
 shape (3,), per-disturbance-channel entries (6,); any of them may instead
 carry a leading batch axis, (B,), (B, 3) or (B, 6). `uz_min` must be > 0.
 
-    python benchmarks/numpy_spec.py --scenario A --preset default [--T 20] [--dt 1e-3] [--batch 1]
+    python tests/numpy_spec.py --scenario A --preset default [--T 20] [--dt 1e-3] [--batch 1]
 """
 
 from __future__ import annotations

@@ -1,0 +1,29 @@
+"""Every benchmark script's ``main()`` runs at a tiny size (``--smoke``: horizons of 0.05 s, a
+few samples), so none can rot; the numbers at that size mean nothing and no timing is checked."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKED = ["attack_vs_random", "compare", "roofline", "tune_adaptation", "tune_estimators", "tune_failures",
+          "tune_landscape"]  # fmt: skip
+NOT_YET = {"throughput", "gradient_cost"}  # no --smoke size yet
+
+
+def test_every_benchmark_script_is_run_here():
+    scripts = {p.stem for p in (ROOT / "benchmarks").glob("*.py") if "def main(" in p.read_text()}
+    assert scripts == set(SMOKED) | NOT_YET
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SMOKED)
+def test_benchmark_runs_at_a_tiny_size(name, tmp_path):
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), "--smoke"],
+        cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path)}, capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
