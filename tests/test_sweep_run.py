@@ -14,6 +14,7 @@ import pytest
 from scipy import stats
 
 import jaxquad as jq
+from jaxquad import sweep
 from jaxquad.cli import main
 from jaxquad.sim import compiled
 from jaxquad.sim.metrics import Metrics
@@ -146,6 +147,15 @@ def test_worst_samples_are_resimulated_with_their_trajectories(swept):
         assert metrics["diverged"] and r["sample"] % 5 == 4  # the worst are the blown-up samples
         assert (folder / "trajectory.npz").exists() and (folder / "position.png").stat().st_size > 10_000
     assert json.loads((out / "worst" / "worst.json").read_text()) == records
+
+
+def test_sweep_run_returns_the_table_and_summary_of_its_folder(swept, tmp_path):
+    config, _, table = swept
+    result = sweep.run(config, tmp_path / "again", progress=False, figures=False)
+    assert result.table.to_pydict() == table  # the same rows as the runner's, read from the folder
+    assert result.summary == summary.summarize(tmp_path / "again") and result.figures == [] == result.worst
+    assert result.sampled == ["scenario", "lam_scale", "mass_scale"]
+    np.testing.assert_array_equal(result.columns(["pos_rmse"])["pos_rmse"], table["pos_rmse"])
 
 
 def test_resume_and_overwrite_rules(swept, tmp_path):

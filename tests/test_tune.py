@@ -24,7 +24,7 @@ from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
 from jaxquad.tune.problem import base_gains, make_problem, make_space, smoothing_offsets
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
-from jaxquad.tune.train import gradient_tune
+from jaxquad.tune.train import Taken, gradient_tune, tuner
 
 TRAIN = """
 name = "tiny"
@@ -130,6 +130,29 @@ def test_a_short_run_lowers_the_objective(problem, tmp_path):
     assert final < 0.95 * start
     assert not any(h["skipped"] for h in history)
     assert history[-1]["rollouts"] == config.steps * p.n_samples
+
+
+def test_tuner_step_is_a_pure_function_of_its_state():
+    step = tuner(optax.adam(0.1), backtrack=0.5, tolerance=0.1)
+    raw = {"a": jnp.asarray([1.0, -2.0]), "b": jnp.asarray(0.5)}
+    grads = {"a": jnp.asarray([0.3, -0.1]), "b": jnp.asarray(2.0)}
+    start = step.init(raw)
+    first, taken = step.update(start, 3.0, grads)
+    again, _ = step.update(start, 3.0, grads)
+    assert taken == Taken(improved=True, skipped=False, rejected=False) and first.step == 1 and start.step == 0
+    for a, b in zip(jax.tree.leaves(first), jax.tree.leaves(again), strict=True):  # same inputs, same state
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(start.raw["a"], raw["a"])  # the old state is untouched
+    nan, taken = step.update(first, 2.0, jax.tree.map(lambda g: g * jnp.nan, grads))
+    assert taken.skipped and nan.step == 2 and nan.best_value == 2.0
+    for a, b in zip(
+        jax.tree.leaves((nan.raw, nan.opt_state)), jax.tree.leaves((first.raw, first.opt_state)), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+    back, taken = step.update(nan, 10.0, grads)  # far above the best: back to it, half the step
+    assert taken.rejected and back.scale == 0.5
+    for k in raw:
+        np.testing.assert_allclose(back.raw[k], nan.best[k] + 0.5 * nan.best_step[k], rtol=1e-12)
 
 
 def test_nan_gradient_skips_the_update_and_is_logged(problem, tmp_path):
