@@ -6,6 +6,7 @@ import jax.numpy as jnp
 
 import jaxquad as jq
 from jaxquad._pytree import replace
+from jaxquad.model import disturbance
 from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.params import Nominal
 
@@ -41,7 +42,7 @@ def hover_params(d: list[float] | None = None, adapt: float = 0.0) -> jq.Params:
     nominal = Nominal(m=p.plant.m, J=p.plant.J, l=p.plant.l)
     g0, b0 = 1.0 / nominal.m, nominal.l / nominal.J
     bounds = EstimateBounds(ghat_min=0.5 * g0, ghat_max=2.0 * g0, bhat_min=0.5 * b0, bhat_max=2.0 * b0)
-    dist = jq.disturbance.make(offset=[0.0] * 6 if d is None else d)
+    dist = disturbance.make(offset=[0.0] * 6 if d is None else d)
     return replace(
         p, reference=ref, nominal=nominal, bounds=bounds, disturbance=dist,
         initial=replace(p.initial, p=target), switches=replace(p.switches, adapt=jnp.asarray(adapt, f64)),

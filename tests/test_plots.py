@@ -15,7 +15,7 @@ from jaxquad import plots
 from jaxquad.attack import report as attack_report
 from jaxquad.io import run_io
 from jaxquad.sweep import report as sweep_report
-from jaxquad.sweep.config import load_config
+from jaxquad.sweep.loading import load_config
 from jaxquad.tune import report as tune_report
 
 

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 import jaxquad as jq
-from jaxquad import plots
+from jaxquad import runs
 from jaxquad.attack.family import Bounds, to_disturbance
 from jaxquad.attack.search import Result
 from jaxquad.io import run_io
@@ -35,9 +35,7 @@ def replay(params: Params, path: Path, horizon: jq.Horizon, out: Path | None, ti
     if out is None:
         return run_io.metrics_dict(jq.simulate_metrics(replayed, horizon))
     metrics, traj = jq.simulate(replayed, horizon, save_every)
-    record = run_io.write_run(out, metrics, traj, replayed)
-    plots.save_run_figures(run_io.trajectory_arrays(traj, replayed), record, out, title)
-    return record
+    return runs.save(out, metrics, traj, replayed, title)
 
 
 def method_record(result: Result, replayed: dict, surrogate: str, file: str) -> dict:
