@@ -18,10 +18,11 @@ demo: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/jaxquad reproduce --out out/reproduce
 
-# API reference from the docstrings (pdoc), HTML in $(API_DIR); any pdoc warning is an error.
+# API reference from the docstrings (pdoc), HTML in $(API_DIR); any pdoc warning is an error, except the
+# source lookup of the [weights] model, which pydantic builds from the Weights fields at import.
 API_DIR ?= docs/api
 docs: $(STAMP)
-	$(BIN)/python -W error -m pdoc --docformat restructuredtext --output-directory $(API_DIR) jaxquad '!jaxquad\._.*'
+	$(BIN)/python -W error -W 'ignore:Cannot determine where jaxquad.tune.config._WeightsModel:UserWarning' -m pdoc --docformat restructuredtext --output-directory $(API_DIR) jaxquad '!jaxquad\._.*'
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

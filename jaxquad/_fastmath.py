@@ -35,6 +35,7 @@ def exact() -> Iterator[None]:
     finally:
         _exact = previous
 
+
 _TWO_OVER_PI = 0.63661977236758134
 # pi/2 in three parts, each product n * part exact for the |n| this model meets (Cody-Waite).
 _HALF_PI = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)

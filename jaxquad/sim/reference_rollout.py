@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from jaxquad import _fastmath
 from jaxquad.model import closed_loop
 from jaxquad.model.params import Params
-from jaxquad.sim import metrics
+from jaxquad.sim import layout, metrics
 from jaxquad.sim.integrator import rk4_step
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon
@@ -57,7 +57,8 @@ def rollout(params: Params, horizon: Horizon) -> Metrics:
 @partial(jax.jit, static_argnames=("in_axes", "horizon"))
 def _batch(params: Params, in_axes: tuple[int | None, ...], horizon: Horizon) -> Metrics:
     axes = jax.tree.unflatten(jax.tree.structure(params), list(in_axes))
-    return jax.vmap(partial(rollout, horizon=horizon), in_axes=(axes,))(params)
+    size = layout.batch_size(params, axes)  # 1 when no leaf is batched, as in the fast path
+    return jax.vmap(partial(rollout, horizon=horizon), in_axes=(axes,), axis_size=size)(params)
 
 
 def simulate_batch(params: Params, in_axes: Any, horizon: Horizon) -> Metrics:

@@ -66,8 +66,8 @@ class _Strict(pydantic.BaseModel):
 # those fields): the weights are >= 0, the divergence penalty's start and width (m) > 0.
 WEIGHT_DEFAULTS = {"track": 1.0, "late": 1000.0, "ultimate": 10.0, "yaw": 1.0, "saturation": 1e-4, "divergence": 1.0,
                    "divergence_start": 2.0, "divergence_width": 0.5}  # fmt: skip
-WeightsModel = pydantic.create_model(
-    "WeightsModel",
+_WeightsModel = pydantic.create_model(
+    "_WeightsModel",
     __config__=pydantic.ConfigDict(extra="forbid"),
     **{
         f.name: (Positive if f.name.startswith("divergence_") else NonNegative, WEIGHT_DEFAULTS[f.name])
@@ -112,7 +112,7 @@ class TuneConfig(_Strict):
     validate_every: Count = 10
     validation_samples: Count = 256
     report_samples: Count = 1024
-    weights: WeightsModel = WeightsModel()
+    weights: _WeightsModel = _WeightsModel()
     tune: dict[str, RangeModel]
     baselines: BaselinesModel = BaselinesModel()
     base_dir: str = pydantic.Field(default=".", exclude=True)

@@ -12,8 +12,6 @@ next to the pathwise one, and :func:`descend`, which runs any of them with the t
   reverse pass, which also gives the objective); diagnostic: how many g_i were trusted.
 """
 
-from __future__ import annotations
-
 from collections.abc import Callable
 from typing import NamedTuple
 

@@ -12,15 +12,13 @@ rejected: the next iterate is the best one plus f times the step last taken from
 later step is scaled by f too (a backtracking line search along Adam's direction that costs no
 extra rollouts)."""
 
-from __future__ import annotations
-
 import json
 import math
 import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -59,7 +57,7 @@ class TuneState(NamedTuple):
 
     step: int
     raw: Raw
-    opt_state: optax.OptState
+    opt_state: Any  # the optax transformation's state
     best: Raw
     best_value: float
     best_step: Raw
