@@ -1,7 +1,7 @@
-"""``jaxquad sweep`` end to end in subprocesses on 4 (virtual) devices: the sharded run agrees
-with one device, and a run stopped by Ctrl-C (SIGINT) or ``kill -9`` and resumed ends with
-exactly the table of an uninterrupted run. The subprocesses share a persistent compilation
-cache, so only the first compiles."""
+"""``jaxquad sweep`` end to end in subprocesses on 4 (virtual) devices: the run on 4 devices in
+chunks of 3 gives the table of one device in chunks of 7 bit for bit, and a run stopped by
+Ctrl-C (SIGINT) or ``kill -9`` and resumed ends with exactly the table of an uninterrupted run.
+The subprocesses share a persistent compilation cache, so only the first compiles."""
 
 import os
 import signal
@@ -10,7 +10,6 @@ import sys
 import time
 
 import jax
-import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -101,15 +100,10 @@ def test_sharded_run_on_4_devices_agrees_with_one_device(workdir, uninterrupted)
     assert len(metas) == 34 and all(m["devices"] == 4 for m in metas)
     assert len(jax.devices()) == 1
     config = load_config(workdir / "sweep.toml")
-    run_sweep(config, workdir / "one", progress=False)
+    run_sweep(config.model_copy(update={"chunk_size": 7}), workdir / "one", progress=False)
     one = pq.read_table(workdir / "one" / storage.RESULTS)
     assert one.column_names == uninterrupted.column_names and one.num_rows == 500
-    for name in one.column_names:
-        a, b = np.asarray(uninterrupted[name].to_pylist()), np.asarray(one[name].to_pylist())
-        if name in ("scenario", "lam_scale", "mass_scale", "sample", "variant") or a.dtype == bool:
-            np.testing.assert_array_equal(a, b, err_msg=name)  # inputs and every flag: identical
-        else:  # metrics: identical up to XLA's last-bit differences between 1- and 4-device executables
-            np.testing.assert_array_max_ulp(a, b, maxulp=4)
+    assert one.equals(uninterrupted)  # every value bit for bit, whatever the chunk size and device count
 
 
 def test_ctrl_c_then_resume_gives_exactly_the_uninterrupted_table(workdir, uninterrupted):

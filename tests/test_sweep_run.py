@@ -127,7 +127,8 @@ def test_report_rebuilds_summary_and_figures_without_simulating(swept, monkeypat
 
     for name in ("simulate_batch", "simulate_metrics", "simulate"):
         monkeypatch.setattr(jq, name, forbidden)
-    monkeypatch.setattr(compiled, "_batch", forbidden)
+    monkeypatch.setattr(compiled, "_dispatched", forbidden)
+    monkeypatch.setattr(compiled, "_sharded", forbidden)
     assert main(["sweep", "--report", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "no_adapt" in printed and "sample-steps/s" in printed
@@ -180,13 +181,14 @@ def test_memory_is_bounded_by_the_chunk_not_by_n(tmp_path, monkeypatch, capsys):
     runner builds or sends to the devices has one chunk's size, results go to disk chunk by chunk."""
     batches = []
 
-    def zeros(params, axes, horizon, mesh):
+    def zeros(params, in_axes, horizon):
+        axes = jax.tree.leaves(in_axes, is_leaf=lambda a: a is None)
         size = max(x.shape[0] for x, a in zip(jax.tree.leaves(params), axes, strict=True) if a == 0)
         batches.append(size)
         shapes = {f.name: (size, 3) if f.name == "nu_att" else (size,) for f in dataclasses.fields(Metrics)}
         return Metrics(**{k: jnp.zeros(v) for k, v in shapes.items()})
 
-    monkeypatch.setattr(runner, "_simulate_sharded", zeros)
+    monkeypatch.setattr(runner.jq, "simulate_batch", zeros)
     config = load_config({**RUN, "n_samples": 100_000, "chunk_size": 2500, "T": 20.0, "variants": ["full", "pd"]})
     run_sweep(config, tmp_path / "big", progress=True)
     assert batches == [5000] * 40  # 2,500 samples x 2 variants per call, whatever n_samples is

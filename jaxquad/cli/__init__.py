@@ -12,6 +12,8 @@ import argparse
 import importlib
 import sys
 
+from jaxquad import runtime
+
 # name -> help; jaxquad.cli.<name> defines add_arguments(parser) and run(args) -> int
 COMMANDS = {
     "simulate": "one scenario: metrics.json, trajectory.npz and figures",
@@ -30,16 +32,28 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
+def _add_runtime_options(parser: argparse.ArgumentParser) -> None:
+    """How JAX runs (jaxquad.runtime): the CPU device count and the compilation cache."""
+    group = parser.add_argument_group("runtime")
+    group.add_argument("--devices", type=int, metavar="N", help="JAX CPU devices (default: one per core, or XLA_FLAGS)")
+    group.add_argument(
+        "--no-cache", action="store_true", help=f"no persistent compilation cache (default: {runtime.cache_dir()})"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _Parser(prog="jaxquad", description="a differentiable, vectorised JAX quadrotor simulator")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     modules = {}
     for name, help_text in COMMANDS.items():
         module = importlib.import_module(f"jaxquad.cli.{name}")
-        module.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
+        command = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(command)
+        _add_runtime_options(command)
         modules[name] = module
     args = parser.parse_args(argv)
     try:
+        runtime.configure(args.devices, cache=not args.no_cache)
         return modules[args.command].run(args)
     except ValueError as error:
         print(f"jaxquad {args.command}: error: {error}", file=sys.stderr)

@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     parser.add_argument("--overwrite", action="store_true", help="replace the sweep already in --out")
     parser.add_argument("--n", type=int, dest="n_samples", help="override n_samples")
-    parser.add_argument("--chunk-size", type=int, help="override chunk_size (samples per compiled batch)")
+    parser.add_argument("--chunk-size", type=int, help="samples per compiled batch (default: from the device count)")
     parser.add_argument("--dtype", choices=("float32", "float64"), help="override dtype (default in configs: float32)")
     parser.add_argument("--gains", type=Path, help="override the gains (a gains file, SPEC Section 9)")
     parser.add_argument("--disturbance", type=Path, help="override the disturbance (a disturbance file)")
@@ -67,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if args.distributed:
         import jax
 
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU processes talk over gloo
         jax.distributed.initialize()
     # 64-bit mode before anything is read: the gains a config names are read in its dtype
     report = dict(figures=not args.no_plots, worst=args.worst)

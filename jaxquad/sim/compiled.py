@@ -19,13 +19,14 @@ memory bounded at any horizon, at a few forward passes.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, PartitionSpec
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxquad.model.params import Params
 from jaxquad.model.validation import check_horizon, check_params
@@ -67,7 +68,12 @@ def simulate_batch(
     axis of a batched leaf, None for a shared one), as for ``jax.vmap``. ``backend="fast"``
     differentiates in every leaf (batched or shared) by the discrete adjoint, ``truncate`` (s) as
     in :func:`jaxquad.sim.rollout.metrics_rollout`; ``backend="reference"`` is the readable
-    definition it is tested against (:mod:`jaxquad.sim.reference_rollout`, ``jax.vmap``)."""
+    definition it is tested against (:mod:`jaxquad.sim.reference_rollout`, ``jax.vmap``).
+
+    Called with arrays, each of ``jax.local_devices()`` runs its share of the batch through the
+    same single-device program, so every sample's metrics are the same bit for bit whatever the
+    batch size and device count; traced (under ``jax.grad``, ``jax.jit``), the batch is split by
+    ``jax.shard_map`` inside the caller's program. The call returns before the devices finish."""
     check_params(params)
     if unroll < 1:
         raise ValueError(f"unroll = {unroll!r}: must be a positive integer")
@@ -77,7 +83,10 @@ def simulate_batch(
         return reference_rollout.simulate_batch(params, in_axes, horizon)
     if backend != "fast":
         raise ValueError(f"backend = {backend!r}: must be 'fast' or 'reference'")
-    return _batch(params, tuple(layout.axes_leaves(in_axes)), horizon, truncate, unroll)
+    axes = tuple(layout.axes_leaves(in_axes))
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(params)):
+        return _sharded(params, axes, horizon, truncate, unroll)
+    return _dispatched(params, axes, horizon, truncate, unroll)
 
 
 def split(size: int, devices: int) -> tuple[int, int]:
@@ -88,38 +97,106 @@ def split(size: int, devices: int) -> tuple[int, int]:
     return blocks, LANES * math.ceil(per_device / (blocks * LANES))
 
 
-@partial(jax.jit, static_argnames=("axes", "horizon", "truncate", "unroll"))
-def _batch(params: Params, axes: tuple[int | None, ...], horizon: Horizon, truncate: float, unroll: int) -> Metrics:
+def _local(
+    leaves: list[jax.Array],
+    treedef: Any,
+    axes: tuple[int | None, ...],
+    horizon: Horizon,
+    truncate: float,
+    unroll: int,
+    blocks: int,
+    memory: int,
+) -> Metrics:
+    """One device's share (batch axis first, ``blocks`` x block samples): its blocks one after another."""
+    in_axes = jax.tree.unflatten(treedef, [None if a is None else 0 for a in axes])
+
+    def run(block_leaves: list[jax.Array]) -> Metrics:
+        p = jax.tree.unflatten(treedef, block_leaves)
+        return layout.batch_metrics(p, in_axes, horizon, unroll=unroll, truncate=truncate, adjoint_memory=memory)
+
+    if blocks == 1:
+        return run(list(leaves))
+    size = next(x.shape[0] for x, a in zip(leaves, axes, strict=True) if a is not None)
+    shaped = [
+        x if a is None else x.reshape(blocks, size // blocks, *x.shape[1:]) for x, a in zip(leaves, axes, strict=True)
+    ]
+    batched = [i for i, a in enumerate(axes) if a is not None]
+
+    def one(xs: list[jax.Array]) -> Metrics:
+        merged = list(shaped)
+        for i, x in zip(batched, xs, strict=True):
+            merged[i] = x
+        return run(merged)
+
+    out = jax.lax.map(one, [shaped[i] for i in batched])
+    return jax.tree.map(lambda x: x.reshape(size, *x.shape[2:]), out)
+
+
+_local_jit = jax.jit(_local, static_argnames=("treedef", "axes", "horizon", "truncate", "unroll", "blocks", "memory"))
+
+
+def _batch_first(params: Params, axes: tuple[int | None, ...]) -> tuple[list[Any], Any, int]:
+    """(leaves with the batch axis first, treedef, batch size)."""
     treedef = jax.tree.structure(params)
-    leaves = [x if a is None else jnp.moveaxis(x, a, 0) for x, a in zip(jax.tree.leaves(params), axes, strict=True)]
-    size = layout.batch_size(jax.tree.unflatten(treedef, leaves), jax.tree.unflatten(treedef, list(axes)))
-    devices = jax.devices()
+    leaves = [x if a is None else (np if isinstance(x, np.ndarray) else jnp).moveaxis(x, a, 0)
+              for x, a in zip(jax.tree.leaves(params), axes, strict=True)]  # fmt: skip
+    return (
+        leaves,
+        treedef,
+        layout.batch_size(jax.tree.unflatten(treedef, leaves), jax.tree.unflatten(treedef, list(axes))),
+    )
+
+
+def _dispatched(
+    params: Params, axes: tuple[int | None, ...], horizon: Horizon, truncate: float, unroll: int
+) -> Metrics:
+    """Each local device's share of the batch (the last sample repeated to fill it) through one
+    single-device program, dispatched from a thread per device so that their first (compiling)
+    calls run side by side; the shares are joined into one array sharded over the devices."""
+    devices = jax.local_devices()
+    leaves, treedef, size = _batch_first(params, axes)
+    blocks, block = split(size, len(devices))
+    per = blocks * block
+    static = {"treedef": treedef, "axes": axes, "horizon": horizon, "truncate": truncate, "unroll": unroll,
+              "blocks": blocks, "memory": adjoint.MEMORY // blocks}  # fmt: skip
+
+    def share(k: int) -> Metrics:
+        rows = np.minimum(np.arange(k * per, (k + 1) * per), size - 1)
+        local = [jax.device_put(x if a is None else x[rows], devices[k]) for x, a in zip(leaves, axes, strict=True)]
+        return _local_jit(local, **static)
+
+    if len(devices) == 1:
+        return jax.tree.map(lambda x: x[:size], share(0))
+    with ThreadPoolExecutor(len(devices)) as pool:
+        shares = list(pool.map(share, range(len(devices))))
+    mesh = Mesh(np.asarray(devices), ("batch",))
+
+    def join(*parts: jax.Array) -> jax.Array:
+        shape = (per * len(devices), *parts[0].shape[1:])
+        sharding = NamedSharding(mesh, PartitionSpec("batch"))
+        return jax.make_array_from_single_device_arrays(shape, sharding, list(parts))[:size]
+
+    return jax.tree.map(join, *shares)
+
+
+@partial(jax.jit, static_argnames=("axes", "horizon", "truncate", "unroll"))
+def _sharded(params: Params, axes: tuple[int | None, ...], horizon: Horizon, truncate: float, unroll: int) -> Metrics:
+    """The batch split over the local devices by ``shard_map`` inside a traced program (or, inside
+    the caller's own ``shard_map``, this device's batch as it is)."""
+    leaves, treedef, size = _batch_first(params, axes)
+    if not jax.sharding.get_abstract_mesh().empty:
+        blocks, block = split(size, 1)
+        leaves = [x if a is None else _pad(x, blocks * block) for x, a in zip(leaves, axes, strict=True)]
+        metrics = _local(leaves, treedef, axes, horizon, truncate, unroll, blocks, adjoint.MEMORY // blocks)
+        return jax.tree.map(lambda x: x[:size], metrics)
+    devices = jax.local_devices()
     blocks, block = split(size, len(devices))
     total = len(devices) * blocks * block
     leaves = [x if a is None else _pad(x, total) for x, a in zip(leaves, axes, strict=True)]
     memory = adjoint.MEMORY // (len(devices) * blocks)
 
     def local(*leaves: jax.Array) -> Metrics:
-        """One device's share: its blocks one after another."""
-
-        def run(block_leaves: list[jax.Array]) -> Metrics:
-            p = jax.tree.unflatten(treedef, block_leaves)
-            return layout.batch_metrics(p, in_axes, horizon, unroll=unroll, truncate=truncate, adjoint_memory=memory)
-
-        in_axes = jax.tree.unflatten(treedef, [None if a is None else 0 for a in axes])
-        if blocks == 1:
-            return run(list(leaves))
-        shaped = [x if a is None else x.reshape(blocks, block, *x.shape[1:]) for x, a in zip(leaves, axes, strict=True)]
-        batched = [i for i, a in enumerate(axes) if a is not None]
-
-        def one(xs: list[jax.Array]) -> Metrics:
-            merged = list(shaped)
-            for i, x in zip(batched, xs, strict=True):
-                merged[i] = x
-            return run(merged)
-
-        out = jax.lax.map(one, [shaped[i] for i in batched])
-        return jax.tree.map(lambda x: x.reshape(blocks * block, *x.shape[2:]), out)
+        return _local(list(leaves), treedef, axes, horizon, truncate, unroll, blocks, memory)
 
     mesh = Mesh(np.asarray(devices), ("batch",))
     specs = tuple(PartitionSpec() if a is None else PartitionSpec("batch") for a in axes)

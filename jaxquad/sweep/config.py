@@ -12,7 +12,8 @@ path, an impossible range or a value range that would give invalid parameters is
     dtype = "float32"          # or "float64"
     T = 20.0                   # horizon (s), dt (s)
     dt = 1e-3
-    chunk_size = 256           # samples per compiled batch (times the variants)
+    chunk_size = 256           # optional: samples per compiled batch (times the variants); default
+                               # from the device count (jaxquad.sweep.runner.default_chunk_size)
     variants = ["full", "no_do", "no_aux", "no_adapt", "pd"]
     gains = "gains/tuned.toml" # optional: a gains file (relative to this file) or a [gains] table
     disturbance = "worst.toml" # optional: a disturbance file (relative to this file; jaxquad.io.disturbance_io)
@@ -173,7 +174,7 @@ class SweepConfig(_Strict):
     dtype: Literal["float32", "float64"] = "float32"
     T: Annotated[Finite, pydantic.Field(gt=0)] = 20.0
     dt: Annotated[Finite, pydantic.Field(gt=0)] = 1e-3
-    chunk_size: Annotated[int, pydantic.Field(ge=1)] = 256
+    chunk_size: Annotated[int, pydantic.Field(ge=1)] | None = None
     variants: Annotated[list[Literal[tuple(VARIANTS)]], pydantic.Field(min_length=1)] = ["full"]
     gains: dict[str, Any] | None = None
     disturbance: dict[str, Any] | None = None
@@ -223,6 +224,8 @@ class SweepConfig(_Strict):
         return self.model_dump(mode="json", exclude_none=True)
 
     def config_hash(self) -> str:
-        """SHA-256 of the canonical JSON of the validated config (gains included)."""
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """SHA-256 of the canonical JSON of the validated config (gains included, chunk_size not)."""
+        # the chunk size only sets how the work is cut; a sample's results do not depend on it
+        settled = {k: v for k, v in self.to_dict().items() if k != "chunk_size"}
+        text = json.dumps(settled, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
