@@ -36,7 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--worst", type=int, default=0, metavar="K", help="re-simulate the K worst samples per variant")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--distributed", action="store_true", help="multi-host: call jax.distributed.initialize()")
+    parser.add_argument(
+        "--distributed", action="store_true", help="one of several JAX processes (hosts, GPUs); see README"
+    )
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -62,13 +64,29 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--report takes only --worst and --no-plots")
 
 
+def _initialize_distributed() -> None:
+    """``jax.distributed.initialize``: under SLURM and other managed clusters from their
+    environment; elsewhere from JAX_COORDINATOR_ADDRESS (host:port of process 0),
+    JAX_NUM_PROCESSES and JAX_PROCESS_ID."""
+    import os
+
+    import jax
+
+    counts = {}
+    for key, name in (("num_processes", "JAX_NUM_PROCESSES"), ("process_id", "JAX_PROCESS_ID")):
+        if name in os.environ:
+            try:
+                counts[key] = int(os.environ[name])
+            except ValueError:
+                raise ValueError(f"{name}={os.environ[name]!r}: must be an integer") from None
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU processes talk over gloo
+    jax.distributed.initialize(**counts)
+
+
 def run(args: argparse.Namespace) -> int:
     _check(args)
     if args.distributed:
-        import jax
-
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")  # CPU processes talk over gloo
-        jax.distributed.initialize()
+        _initialize_distributed()
     # 64-bit mode before anything is read: the gains a config names are read in its dtype
     report = dict(figures=not args.no_plots, worst=args.worst)
     if args.report is not None:
