@@ -1,8 +1,8 @@
 """Shared set-up of the benchmark scripts: the machine, a Monte Carlo-like batch, timing.
 
 Every script builds its command line with :func:`parser` and calls :func:`start` (or
-:func:`use_host_devices`) before importing JAX, so that a batch is split over the cores as
-``jq.simulate_batch`` does when JAX sees several CPU devices.
+:func:`use_host_devices`) before JAX's first computation, so that a batch is split over the cores
+as the ``jaxquad`` command line splits it.
 """
 
 from __future__ import annotations
@@ -68,13 +68,12 @@ def start(args: argparse.Namespace) -> dict[str, Any]:
     return info
 
 
-def use_host_devices(n: int | None = None) -> int:
-    """Ask XLA for ``n`` CPU devices (default: one per core); call before importing JAX."""
-    n = n or os.cpu_count() or 1
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
-    return n
+def use_host_devices(n: int | None = None) -> None:
+    """``jaxquad.runtime.configure`` as the command line calls it (one CPU device per core unless
+    ``n`` or XLA_FLAGS says otherwise), without the persistent cache: benchmarks time compiles."""
+    from jaxquad import runtime
+
+    runtime.configure(n, cache=False)
 
 
 def machine() -> dict[str, Any]:

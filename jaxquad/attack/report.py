@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 import jaxquad as jq
-from jaxquad import runs
+from jaxquad import runs, runtime
 from jaxquad.attack.family import Bounds, to_disturbance
 from jaxquad.attack.search import Result
 from jaxquad.io import run_io
@@ -84,7 +84,8 @@ def curve_figure(gradient: Result, random: Result, out: Path, title: str) -> Non
 
 
 def write_report(out: Path, report: dict) -> None:
-    (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+    """report.json, with what ran it (platform, devices, compilation cache)."""
+    (out / "report.json").write_text(json.dumps(report | {"runtime": runtime.describe()}, indent=2) + "\n")
 
 
 def table(report: dict) -> str:

@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     options.enable_dtype(args.dtype)
     import jaxquad as jq
-    from jaxquad import attack
+    from jaxquad import attack, runtime
     from jaxquad.attack import report
 
     record = attack.run(
@@ -58,5 +58,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     print(report.table(record), end="")
+    ran = runtime.describe()
+    print(f"on {ran['devices']} {ran['platform']} device(s)")
     print(f"wrote {args.out}/report.json and {', '.join(f'{args.out}/{k}/' for k in record['runs'])}")
     return 0

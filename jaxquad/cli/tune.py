@@ -39,4 +39,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name}: {tune.failure_line(r['failures'])}")
     for name, m in summary["methods"].items():
         print(f"{name}: rollouts {m['rollouts']}, wall {m['wall_s']:.0f} s, objective {m['objective']:.5g}")
+    ran = summary["runtime"]
+    print(f"on {ran['devices']} {ran['platform']} device(s)")
     return 0

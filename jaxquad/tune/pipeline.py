@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxquad import runtime
 from jaxquad.io.gains_io import save_gains
 from jaxquad.model.params import Gains
 from jaxquad.sweep.loading import load_config
@@ -109,6 +110,7 @@ def run(
         "history": history,
         "curves": {k: {"rollouts": list(map(int, r)), "best_objective": b} for k, (r, b) in curves.items()},
         "wall_s": time.perf_counter() - start,
+        "runtime": runtime.describe(),
     }
     (out / "report.json").write_text(json.dumps(summary, indent=2) + "\n")
     return Result(problem, gain_sets, history, curves, held, summary)
