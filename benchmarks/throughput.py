@@ -7,7 +7,9 @@ For each dtype (float32, float64) and batch size (1, 64, 1024, 4096, 16384): the
 batch * steps / run time, and the peak resident memory of the process after that size. The
 batch is Monte Carlo-like (mass, inertia and disturbance amplitudes sampled per run). By default
 the batch is split over one JAX CPU device per core (``--devices 1`` to compare with a single
-device). ``--json`` writes {dtype: {batch: sample-steps/s}}.
+device). In the same run, the NumPy vectorised implementation (tests/numpy_spec.py, float64,
+batch 1024, 0.5 s) gives the baseline of the kernel's speed-up. ``--json`` writes
+{dtype: {batch: sample-steps/s}} and "numpy_float64_1024" (sample-steps/s).
 """
 
 from __future__ import annotations
@@ -45,8 +47,18 @@ def main() -> None:
             rss = _common.peak_rss_mib()
             rows.append([dtype, size, f"{first - run:.2f}", f"{run:.3f}", f"{rate:.3g}", f"{rss:.0f}"])
             print(_common.table(HEADERS, rows[-1:]).splitlines()[-1], flush=True)
+    import compare
+
+    numpy_horizon = jq.Horizon(min(horizon.T, 0.5), horizon.dt)
+    params, _ = _common.monte_carlo_batch(1024, "float64")
+    seconds, _ = compare.run_numpy(params, 1024, numpy_horizon)
+    result["numpy_float64_1024"] = 1024 * numpy_horizon.n_steps / seconds
+    rows.append(["numpy float64", 1024, "-", f"{seconds:.3f}", f"{result['numpy_float64_1024']:.3g}", "-"])
     print()
     print(_common.table(HEADERS, rows))
+    if "4096" in result["float32"]:
+        ratio = result["float32"]["4096"] / result["numpy_float64_1024"]
+        print(f"\nfloat32 at batch 4096 / NumPy float64 at batch 1024: {ratio:.1f}x")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
 
