@@ -50,7 +50,9 @@ def _rows(table, sample):
 
 def test_table_has_one_row_per_sample_and_variant_with_every_metric(swept):
     config, out, table = swept
-    assert table["sample"] == [i for i in range(20) for _ in ALL]
+    # one scenario per chunk: scenario A's samples (grid cells 0-4 of 10), then B's, each in sample order
+    order = [i for i in range(20) if i % 10 < 5] + [i for i in range(20) if i % 10 >= 5]
+    assert table["sample"] == [i for i in order for _ in ALL]
     assert table["variant"] == ALL * 20
     metric_names = [f.name for f in dataclasses.fields(Metrics) if f.name != "nu_att"]
     expected = ["sample", "variant", "scenario", "lam_scale", "mass_scale", *metric_names]

@@ -73,7 +73,7 @@ def simulate_batch(
     Called with arrays, each of ``jax.local_devices()`` runs its share of the batch through the
     same single-device program, so every sample's metrics are the same bit for bit whatever the
     batch size and device count; traced (under ``jax.grad``, ``jax.jit``), the batch is split by
-    ``jax.shard_map`` inside the caller's program. The call returns before the devices finish."""
+    ``jax.shard_map`` inside the caller's program."""
     check_params(params)
     if unroll < 1:
         raise ValueError(f"unroll = {unroll!r}: must be a positive integer")

@@ -1,16 +1,20 @@
 """Run a sweep: chunks of samples x variants through ``jq.simulate_batch``, one chunk at a time.
 
 Each chunk of ``chunk_size`` samples becomes one batch of samples x variants runs (the
-variants are switch leaves, so one compiled program evaluates all of them); metrics are
+variants are switch leaves, so one compiled program evaluates all of them). When the scenario
+is sampled, each chunk holds samples of one scenario (:func:`chunks`; the table's rows come
+scenario by scenario, each in sample order), so the values only the scenario sets are shared
+leaves, which runs about 1.5 times faster than a batch that mixes scenarios; metrics are
 accumulated inside the scan, so memory depends on the chunk, never on ``n_samples`` or the
 horizon. The last chunk is padded to the same shape (no recompilation) and its padding dropped.
 ``jq.simulate_batch`` splits each chunk over the local devices, one single-device program per
 device, so a sample's metrics are the same bit for bit whatever the chunk size and the device
-count (tests/test_sweep_run.py). Without a ``chunk_size`` in the config, a chunk holds
-``RUNS_PER_DEVICE`` runs per device, where the kernel runs at its full speed.
+count (tests/test_sweep_cli.py). Without a ``chunk_size`` in the config, the chunk size comes
+from the device count (:func:`default_chunk_size`).
 
-The host's work overlaps the devices': a chunk is sampled and dispatched, and only then is the
-previous chunk's result fetched and written, while the devices run the new one.
+The host's work overlaps the devices': while a worker thread runs one chunk on the devices, the
+main thread samples the next one and writes the last one. A chunk's ``wall_s`` is its time on
+the devices, the first chunk of a process with the compile.
 
 Ctrl-C: the first stops the sweep after the chunk in flight, which is kept; a second stops it
 at once. Every finished chunk is on disk either way; ``--resume`` continues.
@@ -22,11 +26,13 @@ the shared DIR; process 0 writes the manifest and joins the chunks at the end.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import sys
 import time
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -41,40 +47,77 @@ from jaxquad.sweep import storage, variants
 from jaxquad.sweep.config import SweepConfig
 from jaxquad.sweep.sampling import Sampler, make_sampler
 
-RUNS_PER_DEVICE = 2048  # runs (samples x variants) per device in a chunk without a chunk_size: 8 blocks
+RUNS_PER_DEVICE = 2048  # most runs (samples x variants) per device in a chunk without a chunk_size: 8 blocks
+MIN_CHUNKS = 4  # fewest chunks without a chunk_size (when there are that many samples)
 
 
-def default_chunk_size(config: SweepConfig, devices: int) -> int:
-    """Samples per chunk when the config gives none: about RUNS_PER_DEVICE runs on each device,
-    evened out over the chunks so that the last one is nearly full."""
-    target = max(1, math.ceil(devices * RUNS_PER_DEVICE / len(config.variants)))
-    chunks = math.ceil(config.n_samples / target)
-    return math.ceil(config.n_samples / chunks)
+def chunks(sampler: Sampler, size: int) -> list[np.ndarray]:
+    """The sample indices of every chunk: consecutive runs of ``size``, or, when the scenario is
+    sampled, of each scenario's samples in turn (a chunk then holds one scenario, whose values
+    are shared leaves: see ``Sampler.scenario_leaves``)."""
+    n = sampler.config.n_samples
+    if not any(sampler.by_scenario):
+        return [np.arange(start, min(start + size, n)) for start in range(0, n, size)]
+    scenario = sampler.draw(np.arange(n)).scenario
+    out = []
+    for name in sampler.config.scenarios:
+        group = np.flatnonzero(scenario == name)
+        out += [group[start : start + size] for start in range(0, len(group), size)]
+    return out
 
 
-def dispatch(sampler: Sampler, indices: np.ndarray, size: int) -> jq.Metrics:
-    """Start the runs of one chunk (its sample indices, padded to ``size`` with the last one) on
-    the devices; returns at once, with the metrics still being computed."""
+def default_chunk_size(sampler: Sampler, devices: int) -> int:
+    """Samples per chunk when the config gives none: at most RUNS_PER_DEVICE runs on each device
+    and at least MIN_CHUNKS chunks (a progress bar that moves, and chunks after the compiling
+    first one to time), evened out so that each scenario's last chunk is nearly full."""
     config = sampler.config
-    padded = np.concatenate([indices, np.full(size - len(indices), indices[-1])])
-    draws = sampler.draw(padded)
-    axes = [0 if b else None for b in sampler.batched]
-    leaves, axes = variants.expand(sampler.leaves(draws), axes, sampler.names, config.variants, size)
-    params = jax.tree.unflatten(sampler.treedef, leaves)
-    in_axes = jax.tree.unflatten(sampler.treedef, axes)
-    return jq.simulate_batch(params, in_axes, config.horizon)
+    n = config.n_samples
+    target = max(1, devices * RUNS_PER_DEVICE // len(config.variants))
+    total = min(n, max(MIN_CHUNKS, math.ceil(n / target)))
+    groups = [len(c) for c in chunks(sampler, n)] if any(sampler.by_scenario) else [n]
+    return max(math.ceil(g / max(1, round(total * g / n))) for g in groups)
 
 
-def collect(sampler: Sampler, indices: np.ndarray, metrics: jq.Metrics) -> dict[str, np.ndarray]:
-    """The result columns of a dispatched chunk (one row per sample and variant, sample-major);
-    waits for its metrics."""
+def plan(config: SweepConfig, out: Path, resume: bool) -> tuple[Sampler, list[np.ndarray]]:
+    """The sampler of ``config`` with its chunk size settled (a resumed sweep keeps the one in its
+    manifest, a new one takes the config's or :func:`default_chunk_size`) and its chunks."""
+    sampler = make_sampler(config)
+    if resume and (out / storage.MANIFEST).exists():
+        size = int(storage.read_manifest(out)["chunk_size"])
+    else:
+        size = config.chunk_size or default_chunk_size(sampler, len(jax.local_devices()))
+    sampler = dataclasses.replace(sampler, config=config.model_copy(update={"chunk_size": min(size, config.n_samples)}))
+    return sampler, chunks(sampler, storage.chunk_size(sampler.config))
+
+
+def batch(sampler: Sampler, indices: np.ndarray, size: int) -> tuple[jq.Params, jq.Params]:
+    """(params, in_axes) of one chunk's runs: its sample indices, padded to ``size`` with the last
+    one, times the variants (sample-major), on the host."""
     config = sampler.config
-    n, n_variants = len(indices), len(config.variants)
-    values = storage.metric_columns(jax.device_get(metrics))
+    draws = sampler.draw(np.concatenate([indices, np.full(size - len(indices), indices[-1])]))
+    leaves, batched = (
+        sampler.scenario_leaves(draws) if any(sampler.by_scenario) else (sampler.leaves(draws), sampler.batched)
+    )
+    axes = [0 if b else None for b in batched]
+    leaves, axes = variants.expand(leaves, axes, sampler.names, config.variants, size)
+    return jax.tree.unflatten(sampler.treedef, leaves), jax.tree.unflatten(sampler.treedef, axes)
+
+
+def evaluate(params: jq.Params, in_axes: jq.Params, horizon: jq.Horizon) -> tuple[dict[str, np.ndarray], float]:
+    """The metric columns of one chunk's runs and the seconds they took (with the compile, the
+    first time)."""
+    start = time.perf_counter()
+    values = storage.metric_columns(jax.device_get(jq.simulate_batch(params, in_axes, horizon)))
+    return values, time.perf_counter() - start
+
+
+def columns(sampler: Sampler, indices: np.ndarray, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The result columns of one chunk: one row per sample and variant, sample-major."""
+    n, n_variants = len(indices), len(sampler.config.variants)
     sampled = sampler.columns(sampler.draw(indices))
-    columns = {"sample": np.repeat(indices, n_variants), "variant": np.tile(np.asarray(config.variants), n)}
-    columns |= {name: np.repeat(v, n_variants) for name, v in sampled.items()}
-    return columns | {name: v[: n * n_variants] for name, v in values.items()}
+    out = {"sample": np.repeat(indices, n_variants), "variant": np.tile(np.asarray(sampler.config.variants), n)}
+    out |= {name: np.repeat(v, n_variants) for name, v in sampled.items()}
+    return out | {name: v[: n * n_variants] for name, v in values.items()}
 
 
 def _barrier(name: str) -> None:
@@ -119,16 +162,6 @@ def _interruptible() -> Iterator[_Stop]:
         signal.signal(signal.SIGINT, previous)
 
 
-def plan(config: SweepConfig, out: Path, resume: bool) -> SweepConfig:
-    """The config with its chunk size settled: a resumed sweep keeps the one in its manifest,
-    a new one takes the config's or :func:`default_chunk_size`."""
-    if resume and (out / storage.MANIFEST).exists():
-        size = int(storage.read_manifest(out)["chunk_size"])
-    else:
-        size = min(config.chunk_size or default_chunk_size(config, len(jax.local_devices())), config.n_samples)
-    return config.model_copy(update={"chunk_size": size})
-
-
 def run_sweep(
     config: SweepConfig, out: str | Path, resume: bool = False, overwrite: bool = False, progress: bool = True
 ) -> Path:
@@ -136,54 +169,48 @@ def run_sweep(
     Ctrl-C stops after the chunk in flight (kept), and a second Ctrl-C at once; every finished
     chunk is kept (KeyboardInterrupt is raised after either)."""
     out = Path(out)
-    config = plan(config, out, resume)
-    sampler = make_sampler(config)
+    sampler, planned = plan(config, out, resume)
+    config, count = sampler.config, len(planned)
     if jax.process_index() == 0:
-        storage.prepare(out, config, sampler.describe(), resume, overwrite)
+        storage.prepare(out, config, sampler.describe(), resume, overwrite, count)
     _barrier("jaxquad-sweep-prepared")
-    count = storage.n_chunks(config)
     todo = _remaining(out, count)
     mine = todo[jax.process_index() :: jax.process_count()]
     size, steps, runs_per_sample = storage.chunk_size(config), config.horizon.n_steps, len(config.variants)
     devices = jax.local_devices()
     bar = tqdm(
-        total=config.n_samples, initial=config.n_samples - sum(len(storage.chunk_indices(config, c)) for c in todo),
+        total=config.n_samples, initial=config.n_samples - sum(len(planned[c]) for c in todo),
         unit="sample", desc=config.name, disable=not progress or jax.process_index() != 0, dynamic_ncols=True,
         file=sys.stderr,
     )  # fmt: skip
     finished = count - len(todo)
-    in_flight: tuple[int, np.ndarray, jq.Metrics, float, float] | None = None
-    fetched = 0.0  # when the last chunk's results came back
+    in_flight: tuple[int, np.ndarray, Future] | None = None
 
-    def write(chunk: int, indices: np.ndarray, metrics: jq.Metrics, started: float, dispatched: float) -> None:
-        """Fetch and write one chunk. Its device time runs from its dispatch, or from the previous
-        chunk's end when it queued behind it, to its fetch; the dispatch of the first chunk of a
-        process also compiles the program (compile_s)."""
-        nonlocal finished, fetched
-        columns = collect(sampler, indices, metrics)
-        wall = time.perf_counter() - max(dispatched, fetched)
-        fetched = time.perf_counter()
+    def write(chunk: int, indices: np.ndarray, future: Future) -> None:
+        nonlocal finished
+        values, wall = future.result()
         meta = {
-            "wall_s": wall, "compile_s": dispatched - started, "first_in_process": finished == count - len(todo),
-            "samples": len(indices), "size": size, "runs": len(indices) * runs_per_sample, "steps": steps,
-            "devices": len(devices), "platform": devices[0].platform, "process": jax.process_index(),
+            "wall_s": wall, "first_in_process": finished == count - len(todo), "samples": len(indices), "size": size,
+            "runs": len(indices) * runs_per_sample, "steps": steps, "devices": len(devices),
+            "platform": devices[0].platform, "process": jax.process_index(),
         }  # fmt: skip
-        storage.write_chunk(out, chunk, columns, meta)
+        storage.write_chunk(out, chunk, columns(sampler, indices, values), meta)
         finished += 1
-        bar.set_postfix_str(f"{len(indices) * runs_per_sample * steps / wall:.3g} sample-steps/s", refresh=False)
+        bar.set_postfix_str(f"{size * runs_per_sample * steps / wall:.3g} sample-steps/s", refresh=False)
         bar.update(len(indices))
 
-    with _interruptible() as stop:
+    # the devices work on one chunk (in the worker thread) while this thread samples the next and
+    # writes the last one
+    with _interruptible() as stop, ThreadPoolExecutor(1, thread_name_prefix="jaxquad-devices") as worker:
         try:
             for chunk in mine:
                 if stop.requested:
                     break
-                indices = storage.chunk_indices(config, chunk)
-                started = time.perf_counter()
-                metrics = dispatch(sampler, indices, size)
+                indices = planned[chunk]
+                future = worker.submit(evaluate, *batch(sampler, indices, size), config.horizon)
                 if in_flight is not None:
                     write(*in_flight)
-                in_flight = (chunk, indices, metrics, started, time.perf_counter())
+                in_flight = (chunk, indices, future)
             if in_flight is not None:
                 write(*in_flight)
                 in_flight = None

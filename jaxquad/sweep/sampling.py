@@ -67,6 +67,7 @@ class Sampler:
     targets: list[list[Target]]
     channels: list[int]  # values per entry and sample: L (the leading length) when per_channel, else 1
     batched: list[bool]
+    by_scenario: list[bool]  # batched only because the scenarios' values differ (no entry samples it)
 
     @property
     def in_axes(self) -> jq.Params:
@@ -135,19 +136,31 @@ class Sampler:
             out.append(_cast(leaf, self.dtype))
         return out
 
+    def scenario_leaves(self, draws: Draws) -> tuple[list[np.ndarray], list[bool]]:
+        """(leaves, batched) of samples that all share one scenario: the leaves that only the
+        scenario varies are shared (cheaper to run: functions of time alone are then computed
+        once per step, not per sample), the others as in :meth:`leaves`."""
+        scenario = str(draws.scenario[0])
+        if not np.all(draws.scenario == scenario):
+            raise ValueError("scenario_leaves needs samples of one scenario")
+        leaves = self.leaves(draws)
+        for j in np.flatnonzero(self.by_scenario):
+            leaves[j] = self._shared(int(j), scenario)
+        return leaves, [b and not s for b, s in zip(self.batched, self.by_scenario, strict=True)]
+
     def params(self, draws: Draws) -> tuple[jq.Params, jq.Params]:
         """(batched Params of jax arrays, in_axes)."""
         leaves = [jnp.asarray(x) for x in self.leaves(draws)]
         return jax.tree.unflatten(self.treedef, leaves), self.in_axes
 
-    def _shared(self, j: int) -> np.ndarray:
-        """A shared leaf: the first scenario's value with the fixed entries applied."""
-        base = self.bases[self.config.scenarios[0]][j]
-        leaf = np.array(base[None])
+    def _shared(self, j: int, scenario: str | None = None) -> np.ndarray:
+        """A shared leaf: the value of ``scenario`` (default the first) with the fixed entries applied."""
+        scenario = self.config.scenarios[0] if scenario is None else scenario
+        leaf = np.array(self.bases[scenario][j][None])
         for entry, targets in zip(self.entries, self.targets, strict=True):
             mine = [t for t in targets if t.leaf == j]
             if mine:
-                _apply(leaf, entry, mine, np.full(1, entry.value), _applies(entry, np.array(self.config.scenarios[:1])))
+                _apply(leaf, entry, mine, np.full(1, entry.value), _applies(entry, np.array([scenario])))
         return _cast(leaf[0], self.dtype)
 
     def _all_channels(self) -> list[int]:
@@ -309,13 +322,17 @@ def make_sampler(config: SweepConfig, dtype: str | None = None) -> Sampler:
     _check_columns(entries, channels)
     varies = len(config.scenarios) > 1
     first = bases[config.scenarios[0]]
-    batched = [varies and any(not np.array_equal(b[j], first[j]) for b in bases.values()) for j in range(len(names))]
+    by_scenario = [
+        varies and any(not np.array_equal(b[j], first[j]) for b in bases.values()) for j in range(len(names))
+    ]
+    batched = list(by_scenario)
     for entry, entry_targets in zip(entries, targets, strict=True):
         filtered = varies and entry.scenarios is not None and not set(config.scenarios) <= set(entry.scenarios)
         if entry.dist != "fixed" or filtered:
             for t in entry_targets:
                 batched[t.leaf] = True
-    return Sampler(config, np.dtype(dtype), treedef, names, bases, entries, targets, channels, batched)
+                by_scenario[t.leaf] = False
+    return Sampler(config, np.dtype(dtype), treedef, names, bases, entries, targets, channels, batched, by_scenario)
 
 
 def sample(config: SweepConfig, indices: np.ndarray, dtype: str | None = None) -> tuple[jq.Params, jq.Params]:

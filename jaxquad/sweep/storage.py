@@ -48,17 +48,8 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 
 def chunk_size(config: SweepConfig) -> int:
-    """Samples per chunk: the config's chunk_size, at most n_samples."""
+    """Samples per chunk: the config's chunk_size (settled by ``jaxquad.sweep.runner.plan``), at most n_samples."""
     return min(config.chunk_size, config.n_samples)
-
-
-def chunk_indices(config: SweepConfig, chunk: int) -> np.ndarray:
-    size = chunk_size(config)
-    return np.arange(chunk * size, min((chunk + 1) * size, config.n_samples))
-
-
-def n_chunks(config: SweepConfig) -> int:
-    return -(-config.n_samples // chunk_size(config))
 
 
 def _chunk_path(out: Path, chunk: int) -> Path:
@@ -72,9 +63,11 @@ def read_manifest(out: str | Path) -> dict:
     return json.loads(path.read_text())
 
 
-def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool) -> dict:
-    """Create DIR with a new manifest, or (``resume``) check that DIR holds this same config
-    and remove temporary files of an interrupted run. Returns the manifest."""
+def prepare(
+    out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool, count: int
+) -> dict:
+    """Create DIR with a new manifest (``count`` chunks), or (``resume``) check that DIR holds this
+    same config and remove temporary files of an interrupted run. Returns the manifest."""
     out = Path(out)
     digest = config.config_hash()
     if (out / MANIFEST).exists():
@@ -105,7 +98,7 @@ def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resum
         "config_hash": digest,
         "config": config.to_dict(),
         "chunk_size": chunk_size(config),
-        "n_chunks": n_chunks(config),
+        "n_chunks": count,
         "columns": columns,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }

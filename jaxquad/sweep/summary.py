@@ -48,22 +48,24 @@ def _stats(x: np.ndarray) -> dict:
 
 
 def throughput(metas: list[dict]) -> dict:
-    """Rates over the full chunks (not the padded last one) whose time excludes compiling (every
-    chunk whose metadata times its compile apart, ``compile_s``), falling back to the chunks that
-    did not compile, then to all chunks (and saying so)."""
+    """Rates over the chunks that neither compiled nor were padded (the last, partial chunk),
+    falling back to those that did not compile, then to all chunks (and saying so); the compile
+    time is what the first chunks took beyond the steady rate."""
     largest = max(m["samples"] for m in metas)
-    warm = [m for m in metas if "compile_s" in m or not m["first_in_process"]]
-    full = [m for m in warm if m["samples"] == m.get("size", largest)]
-    steady = full or warm or metas
+    full = [m for m in metas if not m["first_in_process"] and m["samples"] == m.get("size", largest)]
+    steady = full or [m for m in metas if not m["first_in_process"]] or metas
     seconds = sum(m["wall_s"] for m in steady)
+    per_run = seconds / sum(m.get("size", m["samples"]) * m["runs"] / m["samples"] for m in steady)
+    first = [m for m in metas if m["first_in_process"]]
+    compile_s = sum(m["wall_s"] - per_run * m.get("size", m["samples"]) * m["runs"] / m["samples"] for m in first)
     return {
         "samples_per_s": sum(m["samples"] for m in steady) / seconds,
         "runs_per_s": sum(m["runs"] for m in steady) / seconds,
         "sample_steps_per_s": sum(m["runs"] * m["steps"] for m in steady) / seconds,
         "measured_chunks": len(steady),
-        "includes_compile": not warm,
+        "includes_compile": all(m["first_in_process"] for m in steady),
         "includes_padding": not full,
-        "compile_s": max((m.get("compile_s", 0.0) for m in metas if m["first_in_process"]), default=0.0),
+        "compile_s": max(compile_s, 0.0) if steady != metas else None,
         "wall_s_all_chunks": sum(m["wall_s"] for m in metas),
         "devices": metas[-1]["devices"],
         "platform": metas[-1]["platform"],
@@ -131,6 +133,7 @@ def _throughput_line(s: dict) -> str:
         f"throughput{note}: {t['samples_per_s']:.3g} samples/s x {len(s['variants'])} variants = "
         f"{t['runs_per_s']:.3g} runs/s = {t['sample_steps_per_s']:.3g} sample-steps/s "
         f"on {t['devices']} {t['platform']} device(s)"
+        + (f", compile {t['compile_s']:.1f} s" if t.get("compile_s") is not None else "")
     )
 
 
