@@ -1,12 +1,13 @@
 """jaxquad: a differentiable, vectorised JAX simulator of an adaptive sliding-mode quadrotor
-controller under input saturation and disturbances (SPEC.md).
+controller under input saturation and disturbances (docs/model.md).
 
 The core is pure JAX: :func:`make` builds the parameter pytree of a preset and scenario
 (:func:`build_params` with gains, a disturbance and values by path), :func:`simulate_metrics` /
-:func:`simulate` / :func:`simulate_batch` run it, and everything in ``Params`` can be batched with
-``vmap`` or differentiated with ``grad``. The studies are subpackages with one ``run`` each:
-:mod:`jaxquad.sweep`, :mod:`jaxquad.tune`, :mod:`jaxquad.attack`; :mod:`jaxquad.runs` writes single
-runs; :mod:`jaxquad.cli` is the command line over all of them.
+:func:`simulate` / :func:`simulate_batch` run it, and everything in ``Params`` can be batched
+(:func:`batch` by path, :func:`stack` from single runs) or differentiated with ``grad``. The
+studies are subpackages with one ``run`` each: :mod:`jaxquad.sweep`, :mod:`jaxquad.tune`,
+:mod:`jaxquad.attack`; :mod:`jaxquad.runs` writes single runs; :mod:`jaxquad.cli` is the command
+line over all of them.
 """
 
 from importlib.metadata import PackageNotFoundError as _PackageNotFoundError
@@ -32,6 +33,7 @@ from jaxquad.model.reference import FunctionReference as FunctionReference
 from jaxquad.model.reference import SinusoidReference as SinusoidReference
 from jaxquad.model.validation import check_gains as check_gains
 from jaxquad.model.validation import check_params as check_params
+from jaxquad.sim.batch import batch as batch
 from jaxquad.sim.compiled import simulate as simulate
 from jaxquad.sim.compiled import simulate_batch as simulate_batch
 from jaxquad.sim.compiled import simulate_metrics as simulate_metrics

@@ -2,12 +2,16 @@
 naming the key, before any compute (config validation, then the CLI's exit code 2)."""
 
 import copy
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from jaxquad.cli import main
 from jaxquad.sweep import load_config
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SWEEPS = Path(__file__).resolve().parents[1] / "sweeps"
 BASE = {
@@ -122,3 +126,14 @@ def test_cli_reports_a_bad_config_file_in_one_line_with_exit_code_2(tmp_path, ca
     assert "not a sweep folder" in capsys.readouterr().err
     assert main(["sweep", str(bad)]) == 2
     assert "--out DIR is required" in capsys.readouterr().err
+
+
+def test_loading_gains_without_64_bit_mode_warns_nothing():
+    # float32 configs read their gains without x64: no float64-truncation UserWarning
+    code = (
+        "from jaxquad import sweep; sweep.load_config('sweeps/default.toml', {'gains': '../gains/robust_cma_es.toml'})"
+    )
+    result = subprocess.run(
+        [sys.executable, "-W", "error", "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0 and not result.stderr, result.stderr[-2000:]

@@ -193,3 +193,8 @@ def test_memory_is_bounded_by_the_chunk_not_by_n(tmp_path, monkeypatch, capsys):
     assert pq.read_metadata(tmp_path / "big" / storage.RESULTS).num_rows == 200_000
     err = capsys.readouterr().err
     assert "100000/100000" in err and "sample/s" in err and "sample-steps/s" in err  # tqdm: rate and ETA
+
+
+def test_no_aux_no_adapt_switches_off_the_auxiliary_systems_and_adaptation_only():
+    params = with_variant(jq.make("default", "A"), "no_aux_no_adapt")
+    assert [float(x) for x in (params.switches.do, params.switches.aux, params.switches.adapt)] == [1.0, 0.0, 0.0]

@@ -19,6 +19,7 @@ from jaxquad.io import toml_io
 from jaxquad.io.gains_io import pydantic_message
 from jaxquad.model import disturbance
 from jaxquad.model.disturbance import Disturbance
+from jaxquad.model.presets import resolve_dtype
 
 Finite = Annotated[float, pydantic.Field(allow_inf_nan=False)]
 Rows = Annotated[list[list[Finite]], pydantic.Field(min_length=6, max_length=6)]
@@ -47,15 +48,16 @@ class _DisturbanceFile(pydantic.BaseModel):
         return self
 
 
-def disturbance_from_dict(data: dict, where: str = "disturbance", dtype: str = "float64") -> Disturbance:
-    """Validate a mapping in the disturbance-file layout and build a :class:`Disturbance`."""
+def disturbance_from_dict(data: dict, where: str = "disturbance", dtype: str | None = None) -> Disturbance:
+    """Validate a mapping in the disturbance-file layout and build a :class:`Disturbance` in
+    ``dtype`` (by default float64 in JAX's 64-bit mode, else float32)."""
     try:
         parsed = _DisturbanceFile.model_validate(data)
     except pydantic.ValidationError as error:
         raise ValueError(pydantic_message(error, where)) from None
     fields = parsed.model_dump(exclude={"description"})
     kwargs = {k: (0.0 if v is None else v) for k, v in fields.items() if k != "pwc_values"}
-    return disturbance.make(**kwargs, pwc_values=fields["pwc_values"], dtype=dtype)
+    return disturbance.make(**kwargs, pwc_values=fields["pwc_values"], dtype=resolve_dtype(dtype))
 
 
 def disturbance_to_dict(dist: Disturbance) -> dict:
@@ -63,8 +65,8 @@ def disturbance_to_dict(dist: Disturbance) -> dict:
     return {name: np.asarray(value, np.float64).tolist() for name, value in vars(dist).items()}
 
 
-def load_disturbance(path: str | Path, dtype: str = "float64") -> Disturbance:
-    """Read and validate a disturbance file."""
+def load_disturbance(path: str | Path, dtype: str | None = None) -> Disturbance:
+    """Read and validate a disturbance file (``dtype`` as :func:`disturbance_from_dict`)."""
     data = toml_io.load(path, "disturbance file")
     return disturbance_from_dict(data, where=f"disturbance file {str(path)!r}", dtype=dtype)
 

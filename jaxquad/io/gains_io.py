@@ -1,10 +1,10 @@
-"""Gains files (SPEC Section 9): TOML with [position], [attitude] and [filter] tables, one key per
+"""Gains files (docs/model.md §9): TOML with [position], [attitude] and [filter] tables, one key per
 field of :class:`PositionGains`, :class:`AttitudeGains` and :class:`FilterGains` (3 numbers for a
 per-axis gain, one for a scalar).
 
 The file schema is derived from those fields' specs, so it cannot drift from them: loading is
 strict (pydantic), and an unknown or missing key, a wrong type or length, or a gain set that
-breaks SPEC Section 6's stability conditions is a ``ValueError`` naming the key.
+breaks docs/model.md §6's stability conditions is a ``ValueError`` naming the key.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import pydantic
 
 from jaxquad.io import toml_io
 from jaxquad.model.params import Gains
+from jaxquad.model.presets import resolve_dtype
 from jaxquad.model.validation import allowed, check_gains
 
 Finite = Annotated[float, pydantic.Field(strict=False, allow_inf_nan=False)]
@@ -54,8 +55,10 @@ def pydantic_message(error: pydantic.ValidationError, where: str) -> str:
     return f"{where}: {key}{shown}: {first['msg']}"
 
 
-def gains_from_dict(data: dict, where: str = "gains", dtype: str = "float64") -> Gains:
-    """Validate a mapping in the gains-file layout and build :class:`Gains`."""
+def gains_from_dict(data: dict, where: str = "gains", dtype: str | None = None) -> Gains:
+    """Validate a mapping in the gains-file layout and build :class:`Gains` in ``dtype`` (by
+    default float64 in JAX's 64-bit mode, else float32)."""
+    dtype = resolve_dtype(dtype)
     try:
         parsed = _GainsFile.model_validate(data)
     except pydantic.ValidationError as error:
@@ -81,8 +84,8 @@ def gains_to_dict(gains: Gains) -> dict:
     return {name: plain(group) for name, group in vars(gains).items()}
 
 
-def load_gains(path: str | Path, dtype: str = "float64") -> Gains:
-    """Read and validate a gains file."""
+def load_gains(path: str | Path, dtype: str | None = None) -> Gains:
+    """Read and validate a gains file (``dtype`` as :func:`gains_from_dict`)."""
     data = toml_io.load(path, "gains file")
     return gains_from_dict(data, where=f"gains file {str(path)!r}", dtype=dtype)
 

@@ -1,4 +1,4 @@
-"""The two presets of SPEC Section 6 and the two scenarios of Section 4 of the paper.
+"""The two presets of docs/model.md §6 and the two scenarios of Section 4 of the paper.
 
 ``paper`` is the controller as printed (with literal readings of what it leaves open);
 ``default`` adds the minimal changes that make it fly: symmetric torque limits [-10, 10],
@@ -31,8 +31,16 @@ PRESETS = ("default", "paper")
 SCENARIOS = ("A", "B")
 
 
-def resolve_dtype(dtype: str | jnp.dtype) -> jnp.dtype:
-    """float32 or float64 (the latter needs ``jax.config.update('jax_enable_x64', True)``)."""
+def default_dtype() -> str:
+    """float64 when JAX's 64-bit mode is on (``jax_enable_x64``), else float32."""
+    return "float64" if jax.config.jax_enable_x64 else "float32"
+
+
+def resolve_dtype(dtype: str | jnp.dtype | None) -> jnp.dtype:
+    """float32 or float64 (the latter needs ``jax.config.update('jax_enable_x64', True)``); None is
+    :func:`default_dtype`."""
+    if dtype is None:
+        dtype = default_dtype()
     name = np.dtype(dtype).name if not isinstance(dtype, str) else dtype
     if name not in ("float32", "float64"):
         raise ValueError(f"dtype = {dtype!r}: must be float32 or float64")
@@ -45,8 +53,8 @@ def _arr(x, dtype) -> jax.Array:
     return jnp.asarray(np.asarray(x, np.float64), dtype)
 
 
-def table2_gains(dtype: str | jnp.dtype = "float64") -> Gains:
-    """Table 2 of the paper, with the command filter of SPEC Section 5 (wn = 50, zeta = 0.9)."""
+def table2_gains(dtype: str | jnp.dtype | None = None) -> Gains:
+    """Table 2 of the paper, with the command filter of docs/model.md §5 (wn = 50, zeta = 0.9)."""
     dtype = resolve_dtype(dtype)
 
     def three(x):
@@ -68,11 +76,12 @@ def table2_gains(dtype: str | jnp.dtype = "float64") -> Gains:
 def make(
     preset: str = "default",
     scenario: str = "A",
-    dtype: str | jnp.dtype = "float64",
+    dtype: str | jnp.dtype | None = None,
     gains: Gains | None = None,
 ) -> Params:
     """Parameters of ``scenario`` (A or B) under ``preset`` (default or paper), Table 1 plant,
-    Table 2 gains unless ``gains`` is given. Override anything afterwards with
+    Table 2 gains unless ``gains`` is given, in ``dtype`` (by default float64 when JAX's 64-bit
+    mode is on, else float32). Override anything afterwards with
     :func:`jaxquad.set_path` or ``dataclasses.replace``."""
     if preset not in PRESETS:
         raise ValueError(f"preset = {preset!r}: must be one of {', '.join(PRESETS)}")
@@ -129,7 +138,7 @@ def make(
 def build_params(
     preset: str = "default",
     scenario: str = "A",
-    dtype: str | jnp.dtype = "float64",
+    dtype: str | jnp.dtype | None = None,
     *,
     gains: Gains | None = None,
     disturbance: Disturbance | None = None,

@@ -5,10 +5,11 @@ chunk are one batch of one program:
 
 | variant | do | aux | adapt | what it measures |
 | --- | --- | --- | --- | --- |
-| full | 1 | 1 | 1 | the controller of SPEC.md |
+| full | 1 | 1 | 1 | the controller of docs/model.md |
 | no_do | 0 | 1 | 1 | without the disturbance observers (dhat not used in (21), (38)) |
 | no_aux | 1 | 0 | 1 | without the auxiliary anti-windup systems (17), (35) |
 | no_adapt | 1 | 1 | 0 | estimates frozen at ghat = 1/m0, bhat = l0/J0 |
+| no_aux_no_adapt | 1 | 0 | 0 | both: separates the auxiliary systems' effect from adaptation's |
 | pd | 0 | 0 | 0 | the baseline below |
 
 ``pd`` is what remains with all three off: a PD on the sliding surface of each axis
@@ -37,6 +38,7 @@ VARIANTS: dict[str, tuple[float, float, float]] = {
     "no_do": (0.0, 1.0, 1.0),
     "no_aux": (1.0, 0.0, 1.0),
     "no_adapt": (1.0, 1.0, 0.0),
+    "no_aux_no_adapt": (1.0, 0.0, 0.0),
     "pd": (0.0, 0.0, 0.0),
 }
 _NAMES = tuple(f.name for f in dataclasses.fields(Switches))
