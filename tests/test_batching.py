@@ -6,6 +6,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import jaxquad as jq
 from jaxquad.model import closed_loop
@@ -93,3 +94,40 @@ def test_new_values_of_mass_gains_and_amplitudes_do_not_retrace():
     )
     jq.simulate_batch(scaled, axes, SHORT)
     assert compiled._batch._cache_size() == size
+
+
+def test_batch_by_path_equals_stack_of_single_runs():
+    base = jq.make("default", "A")
+    masses, tau = [1.7, 2.0, 2.4], [[5.0, 5.0, 5.0], [6.0, 6.0, 6.0], [7.0, 8.0, 9.0]]
+    batched, axes = jq.batch(base, {"plant.m": masses, "limits.tau_max": tau})
+    singles = [
+        jq.set_path(jq.set_path(base, "plant.m", jnp.asarray(m)), "limits.tau_max", jnp.asarray(t))
+        for m, t in zip(masses, tau, strict=True)
+    ]
+    stacked, stacked_axes = jq.stack(singles)
+    assert jax.tree.structure(axes) == jax.tree.structure(stacked_axes)
+    assert jax.tree.leaves(axes) == jax.tree.leaves(stacked_axes) == [0, 0]
+    for a, b in zip(_leaves(batched), _leaves(stacked), strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(
+        jq.simulate_batch(batched, axes, SHORT).pos_rmse, jq.simulate_batch(stacked, stacked_axes, SHORT).pos_rmse
+    )
+    # n scalars fill an array leaf
+    filled, _ = jq.batch(base, {"limits.tau_max": [5.0, 6.0]})
+    np.testing.assert_array_equal(filled.limits.tau_max, [[5.0] * 3, [6.0] * 3])
+
+
+@pytest.mark.parametrize(
+    ("values", "message"),
+    [
+        ({"plant.mass": [1.0]}, "plant.mass: no such parameter"),
+        ({"plant": [1.0]}, "plant: is not a leaf"),
+        ({"plant.m": [1.8, 2.0], "plant.l": [0.2]}, "same number of values, got plant.m: 2, plant.l: 1"),
+        ({"plant.J": [[0.02, 0.02]]}, r"plant.J: expected an array of shape \(n, 3\), got shape \(1, 2\)"),
+        ({"plant.m": 2.0}, r"plant.m: expected an array of shape \(n,\)"),
+        ({}, "no values given"),
+    ],
+)
+def test_batch_names_the_bad_path(values, message):
+    with pytest.raises(ValueError, match=message):
+        jq.batch(jq.make("default", "A"), values)
