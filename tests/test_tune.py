@@ -24,7 +24,7 @@ from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
 from jaxquad.tune.problem import base_gains, make_problem, make_space, smoothing_offsets
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
-from jaxquad.tune.train import Taken, gradient_tune, tuner
+from jaxquad.tune.train import Taken, gradient_tune, learning_rate, tuner
 
 TRAIN = """
 name = "tiny"
@@ -153,6 +153,15 @@ def test_tuner_step_is_a_pure_function_of_its_state():
     assert taken.rejected and back.scale == 0.5
     for k in raw:
         np.testing.assert_allclose(back.raw[k], nan.best[k] + 0.5 * nan.best_step[k], rtol=1e-12)
+
+
+@pytest.mark.parametrize("schedule", ["cosine", "constant"])
+def test_warmup_starts_at_a_positive_rate_and_reaches_the_full_rate(tmp_path, schedule):
+    config = _config(tmp_path, schedule=schedule, warmup=3, steps=10, learning_rate=0.2)
+    rates = [float(learning_rate(config)(k)) for k in range(5)]
+    np.testing.assert_allclose(rates[:4], [0.05, 0.1, 0.15, 0.2], rtol=1e-6)  # lr (k + 1) / (warmup + 1)
+    assert rates[4] <= 0.2 + 1e-7
+    assert float(learning_rate(_config(tmp_path, schedule=schedule, warmup=0))(0)) == pytest.approx(0.3)
 
 
 def test_nan_gradient_skips_the_update_and_is_logged(problem, tmp_path):

@@ -32,18 +32,19 @@ from jaxquad.tune.problem import Problem, Raw
 CHECKPOINT = "checkpoint.npz"
 
 
-def optimizer(config: TuneConfig) -> optax.GradientTransformation:
-    """Global-norm clipping, then Adam with a (warmup +) cosine or constant learning rate."""
+def learning_rate(config: TuneConfig) -> optax.Schedule:
+    """Adam's rate by step: ``warmup`` steps rising linearly from lr / (warmup + 1) to lr (so the
+    first step already moves), then cosine decay to 0 at ``steps``, or constant."""
+    lr, warmup = config.learning_rate, config.warmup
+    start = lr / (warmup + 1)
     if config.schedule == "cosine":
-        rate = optax.warmup_cosine_decay_schedule(
-            0.0 if config.warmup else config.learning_rate, config.learning_rate,
-            max(config.warmup, 1), max(config.steps, config.warmup + 1),
-        )  # fmt: skip
-    else:
-        rate = (
-            optax.linear_schedule(0.0, config.learning_rate, config.warmup) if config.warmup else config.learning_rate
-        )
-    return optax.chain(optax.clip_by_global_norm(config.clip_norm), optax.adam(rate))
+        return optax.warmup_cosine_decay_schedule(start, lr, max(warmup, 1), max(config.steps, warmup + 1))
+    return optax.linear_schedule(start, lr, warmup) if warmup else optax.constant_schedule(lr)
+
+
+def optimizer(config: TuneConfig) -> optax.GradientTransformation:
+    """Global-norm clipping, then Adam at :func:`learning_rate`."""
+    return optax.chain(optax.clip_by_global_norm(config.clip_norm), optax.adam(learning_rate(config)))
 
 
 def _finite(tree) -> bool:
