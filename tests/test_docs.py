@@ -75,3 +75,25 @@ def test_model_doc_numbers_its_sections_in_the_agreed_order():
         ("8", "Metrics"),
         ("9", "Files"),
     ]
+
+
+SOURCES = sorted(
+    p.relative_to(ROOT).as_posix()
+    for pattern in (
+        "jaxquad/**/*.py",
+        "notebooks/*.ipynb",
+        "sweeps/*.toml",
+        "tuning/*.toml",
+        "attacks/*.toml",
+        "gains/*.toml",
+    )
+    for p in ROOT.glob(pattern)
+)
+OWNED_ELSEWHERE = {"jaxquad/sim/compiled.py", "jaxquad/cli/options.py"}  # rewritten on another branch
+CITATION = re.compile(r"SPEC\.md|SPEC Section|SPEC §|SPEC:|\b[Ii]ssues? \d")
+
+
+@pytest.mark.parametrize("name", [n for n in SOURCES if n not in OWNED_ELSEWHERE])
+def test_code_configs_and_notebooks_cite_the_model_doc_not_internal_material(name):
+    # docstrings, help texts, notebooks and configs cite "docs/model.md §N"
+    assert not CITATION.findall((ROOT / name).read_text()), name

@@ -1,4 +1,4 @@
-"""Agreement with an independent NumPy implementation of SPEC.md (tests/numpy_spec.py,
+"""Agreement with an independent NumPy implementation of docs/model.md (tests/numpy_spec.py,
 written from the spec alone): same vector field at random states, same metrics."""
 
 import jax
@@ -37,7 +37,7 @@ def test_metrics_of_a_run_agree(preset, scenario):
     ours = jq.simulate_metrics(jq.make(preset, scenario), jq.Horizon(T, 1e-3))
     theirs = numpy_spec.simulate(numpy_spec.params(preset, scenario), B=1, T=T, dt=1e-3)
     # The paper preset diverges: rounding differences (summation order) grow with the error,
-    # so its runs agree to the six digits SPEC.md reports for two implementations.
+    # so its runs agree to the six digits docs/model.md reports for two implementations.
     rel = 1e-6 if preset == "paper" else 1e-9
     for name in ("pos_rmse", "yaw_rmse", "pos_max", "sat_fraction"):
         assert float(getattr(ours, name)) == pytest.approx(float(theirs[name][0]), rel=rel, abs=1e-12), name

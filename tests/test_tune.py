@@ -106,7 +106,7 @@ def test_any_raw_input_gives_a_valid_gain_set_inside_the_ranges(values):
         shape = np.shape(jq.get_path(base, r.path))
         raw[r.path] = jnp.asarray(np.reshape([next(it) for _ in range(int(np.prod(shape)))], shape))
     gains = space.gains(raw, base)
-    jq.check_gains(gains)  # every stability condition of SPEC Section 6
+    jq.check_gains(gains)  # every stability condition of docs/model.md §6
     for r in space.ranges:
         g = np.asarray(jq.get_path(gains, r.path))
         assert np.all(g >= np.asarray(r.lo) * (1 - 1e-12)) and np.all(g <= np.asarray(r.hi) * (1 + 1e-12))

@@ -1,4 +1,4 @@
-"""Run outputs on disk: ``metrics.json`` (SPEC Section 8 names) and ``trajectory.npz``
+"""Run outputs on disk: ``metrics.json`` (docs/model.md §8 names) and ``trajectory.npz``
 (decimated signals plus the constants the figures need). Host-side only."""
 
 from __future__ import annotations

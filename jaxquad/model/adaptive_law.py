@@ -3,7 +3,7 @@
     a = sigma . u - beta_b . du - o est
     est_dot = gamma a, except 0 when (est >= est_max and a > 0) or (est <= est_min and a < 0)
 
-After every integration step the estimates are also clipped to their intervals (SPEC Section 4).
+After every integration step the estimates are also clipped to their intervals (docs/model.md §4).
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ def control(
     switches: Switches,
 ) -> tuple[AttitudeState, AttitudeOutput]:
     """Controller state derivative and outputs for the filtered reference xi_d = (xi_d,
-    xi_d_dot, xi_d_ddot); the Coriolis terms f_att use the nominal inertia (SPEC Section 1)."""
+    xi_d_dot, xi_d_ddot); the Coriolis terms f_att use the nominal inertia (docs/model.md §1)."""
     f = euler_coupling(plant.omega, J_nominal)
     dhat = observer.estimate(state.z, gains.lam, plant.omega)
     beta3_dot = auxiliary.first_rate(state.beta3, state.beta4, gains.h3)

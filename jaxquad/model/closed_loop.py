@@ -1,10 +1,10 @@
-"""The closed loop as one continuous ODE (SPEC Section 7): plant, both loops, command filter.
+"""The closed loop as one continuous ODE (docs/model.md §7): plant, both loops, command filter.
 
 ``derivative(t, state, params)`` returns the 40-state derivative and the controller's signals
 at that instant. It is ``field(state, exogenous(t, params), params)``: the signals that depend
 on time alone (the reference and the disturbance, Sections 2-3) are computed apart, so a rollout
 evaluates them once per instant for a whole batch instead of once per sample and RK4 stage.
-``init`` gives the initial state of SPEC Section 7; ``clip_estimates`` is the post-step clip of
+``init`` gives the initial state of docs/model.md §7; ``clip_estimates`` is the post-step clip of
 the projected estimates.
 """
 
@@ -66,7 +66,7 @@ class Exogenous:
 
 
 def exogenous(t: jax.Array, params: Params) -> Exogenous:
-    """The reference (SPEC Section 2) and the disturbance (Section 3) at time t (s)."""
+    """The reference (docs/model.md §2) and the disturbance (Section 3) at time t (s)."""
     return Exogenous(ref=params.reference(t), d=disturbance.evaluate(params.disturbance, t))
 
 
@@ -107,7 +107,7 @@ def field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]
 
 
 def init(params: Params, batch: tuple[int, ...] = ()) -> State:
-    """SPEC Section 7: plant at ``params.initial``, dhat(0) = 0 (z = -lam * rate), beta = 0,
+    """docs/model.md §7: plant at ``params.initial``, dhat(0) = 0 (z = -lam * rate), beta = 0,
     estimates from the nominal model, filter at h1(0) = alpha(0), h2(0) = 0; every leaf broadcast
     to the trailing ``batch`` axes (the batch-minor layout of jaxquad.sim.layout; () for one run)."""
     x0 = params.initial
@@ -125,7 +125,7 @@ def init(params: Params, batch: tuple[int, ...] = ()) -> State:
 
 
 def clip_estimates(state: State, params: Params) -> State:
-    """Clip ghat and bhat to their projection intervals after a step (SPEC Section 4)."""
+    """Clip ghat and bhat to their projection intervals after a step (docs/model.md §4)."""
     b = params.bounds
     return replace(
         state,

@@ -1,4 +1,4 @@
-"""The second-order command filter of Lemma 2 (12), one per commanded angle (SPEC Section 5).
+"""The second-order command filter of Lemma 2 (12), one per commanded angle (docs/model.md §5).
 
 h1_dot = wn h2,  h2_dot = -2 zeta wn h2 - wn (h1 - alpha)
 xi_d = h1,  xi_d_dot = wn h2,  xi_d_ddot = wn h2_dot
@@ -13,7 +13,7 @@ from jaxquad._pytree import parameter, pytree_dataclass
 
 @pytree_dataclass
 class FilterGains:
-    """Natural frequency wn (rad/s) and damping zeta (not in Table 2; SPEC: 50, 0.9)."""
+    """Natural frequency wn (rad/s) and damping zeta (not in Table 2; docs/model.md §5: 50, 0.9)."""
 
     wn: jax.Array = parameter(unit="rad/s", shape=(), gt=0.0, why="command filter (12)", equation="(12)")
     zeta: jax.Array = parameter(shape=(), gt=0.0, why="command filter (12)", equation="(12)")

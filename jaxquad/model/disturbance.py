@@ -1,4 +1,4 @@
-"""Parameterised, differentiable disturbance models d(t) of Section 3 (SPEC Section 3).
+"""Parameterised, differentiable disturbance models d(t) of Section 3 (docs/model.md §3).
 
 Six channels (x, y, z, phi, theta, psi) entering (1) as accelerations (m/s^2, rad/s^2):
 

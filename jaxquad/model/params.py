@@ -19,7 +19,7 @@ from jaxquad.model.switches import Switches
 
 @pytree_dataclass
 class Gains:
-    """Every controller parameter of SPEC Section 6 (the contents of a gains file, Section 9)."""
+    """Every controller parameter of docs/model.md §6 (the contents of a gains file, Section 9)."""
 
     position: PositionGains
     attitude: AttitudeGains
@@ -28,7 +28,7 @@ class Gains:
 
 @pytree_dataclass
 class Nominal:
-    """The controller's nominal model (SPEC Section 6): m0 (kg), J0 (3,) (kg m^2), l0 (m).
+    """The controller's nominal model (docs/model.md §6): m0 (kg), J0 (3,) (kg m^2), l0 (m).
     Initial estimates ghat(0) = 1/m0, bhat(0) = l0/J0; Coriolis terms use J0."""
 
     m: jax.Array = parameter(unit="kg", gt=0.0)
@@ -38,7 +38,7 @@ class Nominal:
 
 @pytree_dataclass
 class Thresholds:
-    """Metric parameters of SPEC Section 8: success bounds (m, rad), the ultimate window (s),
+    """Metric parameters of docs/model.md §8: success bounds (m, rad), the ultimate window (s),
     the divergence bound on pos_max (m), and the blow-up bound (any |state|) at which a
     sample's state is frozen so that it cannot produce non-finite numbers."""
 

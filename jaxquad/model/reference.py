@@ -72,7 +72,7 @@ class FunctionReference:
 
 Reference = SinusoidReference | FunctionReference
 
-# R_b of (50), taken literally as printed (SPEC Section 2).
+# R_b of (50), taken literally as printed (docs/model.md §2).
 R_B = np.array(
     [
         [1.0, 0.0, 0.0],

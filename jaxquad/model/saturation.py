@@ -1,5 +1,5 @@
-"""Input limits: the virtual-input saturation of the position loop (SPEC Section 4) and the
-torque clip of the attitude loop (SPEC Section 5)."""
+"""Input limits: the virtual-input saturation of the position loop (docs/model.md §4) and the
+torque clip of the attitude loop (docs/model.md §5)."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ class VirtualInput:
 
 
 def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
-    """SPEC Section 4: U_z floored at uz_min, the horizontal part capped at tan(tilt_max) U_z,
+    """docs/model.md §4: U_z floored at uz_min, the horizontal part capped at tan(tilt_max) U_z,
     the thrust |Ubar| clipped to [thrust_min, thrust_max] (30), du_pos clipped to nu_pos (17)."""
     uz_bar = jnp.maximum(U[2], limits.uz_min)
     horizontal = U[:2]
@@ -66,7 +66,7 @@ def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
 
 
 def saturate_torque(U: jax.Array, limits: Limits) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """SPEC Section 5: u_att = clip(U_att, tau_min, tau_max), du_att clipped to nu_att;
+    """docs/model.md §5: u_att = clip(U_att, tau_min, tau_max), du_att clipped to nu_att;
     returns (u_att, du_att, any torque clipped)."""
     u = jnp.clip(U, limits.tau_min, limits.tau_max)
     clipped = component_any((U > limits.tau_max) | (U < limits.tau_min))

@@ -5,7 +5,7 @@ With e = x - x_d - beta_a and e_dot = x_dot - x_d_dot - beta_a_dot:
     sigma = c e + e_dot
     U = (1/ghat) (-c e_dot - f + x_d_ddot - alpha sigma - dhat - h_b beta_b - beta_a - h_a beta_a_dot)
 
-(21) is printed with +f_pos; the derivation (20) needs -f (SPEC Section 4), used in both loops.
+(21) is printed with +f_pos; the derivation (20) needs -f (docs/model.md §4), used in both loops.
 """
 
 from __future__ import annotations

@@ -87,7 +87,7 @@ def _check_order(values: dict[str, np.ndarray], specs: dict[str, Spec]) -> None:
 
 
 def check_gains(gains: Gains, prefix: str = "gains.") -> None:
-    """Raise ``ValueError`` unless every gain is finite and meets SPEC Section 6's conditions."""
+    """Raise ``ValueError`` unless every gain is finite and meets docs/model.md §6's conditions."""
     _check_leaves(_concrete(gains), leaf_specs(Gains), prefix)
 
 

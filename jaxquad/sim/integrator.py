@@ -1,4 +1,4 @@
-"""Fixed-step classical RK4 on pytrees (SPEC Section 7)."""
+"""Fixed-step classical RK4 on pytrees (docs/model.md §7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Metrics of SPEC Section 8, accumulated sample by sample inside the scan (constant memory).
+"""Metrics of docs/model.md §8, accumulated sample by sample inside the scan (constant memory).
 
 Samples are t_k = k dt, k = 0..N, each taken from the controller's signals at (t_k, x_k).
 The Lyapunov functions (27) + (43) use the true g_pos = 1/m and b = l/J and the lumped
@@ -52,7 +52,7 @@ class Accumulator:
 
 @pytree_dataclass
 class Metrics:
-    """SPEC Section 8 metrics of one run (names as in the spec), plus the per-limit shares and
+    """docs/model.md §8 metrics of one run (names as in the spec), plus the per-limit shares and
     smooth quantities for gradient-based tuning and attacks: the RMS error over the ultimate
     window, its SMOOTH_POWER-norm (a smooth lower bound of pos_ultimate), and the RMS of
     du_pos and du_att (how hard the saturations bite)."""
@@ -124,7 +124,7 @@ def lyapunov(state: State, out: Outputs, params: Params) -> tuple[jax.Array, jax
 
 def rates(gains: Gains) -> jax.Array:
     """(kappa, kappa'): kappa = min(kappa1, kappa2) of (29), (45), (48), and
-    kappa' = min(kappa, gamma1 o1, gamma_i o_i) (SPEC Section 8)."""
+    kappa' = min(kappa, gamma1 o1, gamma_i o_i) (docs/model.md §8)."""
     p, a = gains.position, gains.attitude
     kappa1 = jnp.min(stack([p.alpha - 0.5, p.h1, p.h2 - 0.5, p.lam - 0.5, stack([p.o / 2] * 3)]), axis=(0, 1))
     kappa2 = jnp.min(stack([a.alpha - 0.5, a.h3, a.h4 - 0.5, a.lam - 0.5, a.o / 2]), axis=(0, 1))

@@ -1,4 +1,4 @@
-"""Rollouts: RK4 ``lax.scan``ned over the integer step index (SPEC Section 7), two modes.
+"""Rollouts: RK4 ``lax.scan``ned over the integer step index (docs/model.md §7), two modes.
 
 * :func:`metrics_rollout`: metrics only, accumulated inside the scan (memory independent of
   the horizon); its gradient is the discrete adjoint of :mod:`jaxquad.sim.adjoint`.

@@ -119,7 +119,7 @@ def done_chunks(out: str | Path) -> set[int]:
 
 
 def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
-    """Every SPEC Section 8 metric as a column (float64 or bool); nu_att as nu_att[0..2]."""
+    """Every docs/model.md §8 metric as a column (float64 or bool); nu_att as nu_att[0..2]."""
     out = {}
     for field in dataclasses.fields(Metrics):
         value = np.asarray(getattr(metrics, field.name))

@@ -1,5 +1,5 @@
 """The tuning space: which gains are tuned, their ranges, and a reparametrisation that
-always meets SPEC Section 6's stability conditions.
+always meets docs/model.md §6's stability conditions.
 
 Each tuned gain g (per axis where the gain is per axis) lives in [lo, hi] with lo above the
 stability threshold of its condition (alpha > 1/2, h1 > 0, ...); it is written as
