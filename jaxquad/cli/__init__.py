@@ -19,6 +19,7 @@ COMMANDS = {
     "sweep": "Monte Carlo robustness sweep over plants, disturbances, gains and variants",
     "tune": "gradient-based gain tuning through the rollout, against random search and CMA-ES",
     "attack": "worst-case disturbance within bounds: gradient ascent against random search",
+    "list": "the configs and gain sets that ship with the package, by the names the commands take",
 }
 
 

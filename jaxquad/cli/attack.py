@@ -14,15 +14,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from jaxquad import configs
 from jaxquad.cli import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="attack config (TOML), e.g. attacks/default.toml")
+    parser.add_argument("config", type=Path, help="attack config (TOML) or a shipped name (jaxquad list), e.g. default")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--scenario", default="A", help="reference of scenario A (default) or B")
     parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper")
-    parser.add_argument("--gains", type=Path, help="tuned gains file (SPEC Section 9 TOML), attacked after Table 2")
+    parser.add_argument(
+        "--gains", type=Path, help="tuned gains: gains file (docs/model.md §9) or shipped name, attacked after Table 2"
+    )
     parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
     parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")
     parser.add_argument("--dtype", default="float64", choices=("float32", "float64"), help="default float64")
@@ -43,11 +46,11 @@ def run(args: argparse.Namespace) -> int:
     from jaxquad.attack import report
 
     record = attack.run(
-        args.config,
+        configs.resolve("attacks", args.config),
         args.out,
         scenario=args.scenario,
         preset=args.preset,
-        gains=args.gains,
+        gains=None if args.gains is None else configs.resolve("gains", args.gains),
         horizon=jq.Horizon(args.T, args.dt),
         dtype=args.dtype,
         restarts=args.restarts,

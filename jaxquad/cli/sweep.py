@@ -17,12 +17,15 @@ import argparse
 import json
 from pathlib import Path
 
+from jaxquad import configs
 from jaxquad.cli import options
 from jaxquad.io import toml_io
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", nargs="?", type=Path, help="sweep config (TOML), e.g. sweeps/default.toml")
+    parser.add_argument(
+        "config", nargs="?", type=Path, help="sweep config (TOML) or a shipped name (jaxquad list), e.g. default"
+    )
     parser.add_argument("--out", type=Path, help="output folder of the sweep")
     parser.add_argument("--report", type=Path, metavar="DIR", help="rebuild summary and figures of the sweep in DIR")
     parser.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
@@ -30,7 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n", type=int, dest="n_samples", help="override n_samples")
     parser.add_argument("--chunk-size", type=int, help="override chunk_size (samples per compiled batch)")
     parser.add_argument("--dtype", choices=("float32", "float64"), help="override dtype (default in configs: float32)")
-    parser.add_argument("--gains", type=Path, help="override the gains (a gains file, SPEC Section 9)")
+    parser.add_argument(
+        "--gains", type=Path, help="override the gains: gains file (docs/model.md §9) or shipped name, e.g. recommended"
+    )
     parser.add_argument("--disturbance", type=Path, help="override the disturbance (a disturbance file)")
     parser.add_argument("--seed", type=int, help="override seed")
     parser.add_argument("--worst", type=int, default=0, metavar="K", help="re-simulate the K worst samples per variant")
@@ -43,7 +48,7 @@ def _overrides(args: argparse.Namespace) -> dict:
     keys = {"n_samples": args.n_samples, "chunk_size": args.chunk_size, "dtype": args.dtype, "seed": args.seed}
     out = {k: v for k, v in keys.items() if v is not None}
     if args.gains is not None:
-        out["gains"] = str(args.gains.resolve())
+        out["gains"] = str(configs.resolve("gains", args.gains).resolve())
     if args.disturbance is not None:
         out["disturbance"] = str(args.disturbance.resolve())
     return out
@@ -64,6 +69,8 @@ def _check(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    if args.config is not None:
+        args.config = configs.resolve("sweeps", args.config)
     if args.distributed:
         import jax
 

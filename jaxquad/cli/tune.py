@@ -7,11 +7,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from jaxquad import configs
 from jaxquad.cli import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="tune config (TOML), e.g. tuning/robust.toml")
+    parser.add_argument("config", type=Path, help="tune config (TOML) or a shipped name (jaxquad list), e.g. robust")
     parser.add_argument("--out", type=Path, required=True, help="output folder (checkpoints, gains, report)")
     parser.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
     parser.add_argument("--steps", type=options.positive, help="override the config's number of Adam steps")
@@ -24,7 +25,8 @@ def run(args: argparse.Namespace) -> int:
     from jaxquad import tune
 
     given = {"steps": args.steps, "report_samples": args.report_samples}
-    config = tune.load_tune_config(args.config, {k: v for k, v in given.items() if v is not None})
+    overrides = {k: v for k, v in given.items() if v is not None}
+    config = tune.load_tune_config(configs.resolve("tuning", args.config), overrides)
     options.enable_dtype(config.dtype)
     result = tune.run(config, args.out, resume=args.resume, baselines=not args.no_baselines, progress=not args.quiet)
     summary = result.report

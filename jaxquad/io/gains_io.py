@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 import pydantic
 
+from jaxquad import configs
 from jaxquad.io import toml_io
 from jaxquad.model.params import Gains
 from jaxquad.model.presets import resolve_dtype
@@ -85,7 +86,9 @@ def gains_to_dict(gains: Gains) -> dict:
 
 
 def load_gains(path: str | Path, dtype: str | None = None) -> Gains:
-    """Read and validate a gains file (``dtype`` as :func:`gains_from_dict`)."""
+    """Read and validate a gains file, or the shipped gain set of that name (``recommended``;
+    ``jaxquad list gains``); ``dtype`` as :func:`gains_from_dict`."""
+    path = configs.resolve("gains", path)
     data = toml_io.load(path, "gains file")
     return gains_from_dict(data, where=f"gains file {str(path)!r}", dtype=dtype)
 
