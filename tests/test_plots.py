@@ -132,7 +132,12 @@ SWEEP = {
 
 def test_success_panels_name_channels_label_x_axes_and_say_scenario_a_only():
     config = load_config(SWEEP)
-    columns = ["scenario", "mass_scale", *(f"d_scale[{k}]" for k in range(6)), *(f"onset_shift[{k}]" for k in range(6))]
+    columns = [
+        "scenario",
+        "mass_scale",
+        *(f"d_scale_{c}" for c in plots.CHANNELS),
+        *(f"onset_shift_{c}" for c in plots.CHANNELS),
+    ]
     labels = sweep_report.column_labels(config, columns)
     rng = np.random.default_rng(0)
     n = 40
@@ -146,7 +151,7 @@ def test_success_panels_name_channels_label_x_axes_and_say_scenario_a_only():
     assert [t.split("channel ")[1] for t in titles if t.startswith("d_scale")] == list(plots.CHANNELS)
     assert all(t.endswith("(scenario A only)") for t in titles if t.startswith("onset_shift"))
     assert not any("only" in t for t in titles if not t.startswith("onset_shift"))
-    assert labels["onset_shift[0]"][1].endswith("(s)")
+    assert labels["onset_shift_x"][1].endswith("(s)")
     plt.close(fig)
 
 

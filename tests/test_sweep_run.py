@@ -18,7 +18,7 @@ from jaxquad import sweep
 from jaxquad.cli import main
 from jaxquad.sim import compiled
 from jaxquad.sim.metrics import Metrics
-from jaxquad.sweep import load_config, report, runner, sample_one, storage, summary
+from jaxquad.sweep import load_config, make_sampler, report, runner, sample_one, storage, summary
 from jaxquad.sweep.runner import run_sweep
 from jaxquad.sweep.variants import VARIANTS, with_variant
 
@@ -53,7 +53,8 @@ def test_table_has_one_row_per_sample_and_variant_with_every_metric(swept):
     assert table["sample"] == [i for i in range(20) for _ in ALL]
     assert table["variant"] == ALL * 20
     metric_names = [f.name for f in dataclasses.fields(Metrics) if f.name != "nu_att"]
-    expected = ["sample", "variant", "scenario", "lam_scale", "mass_scale", *metric_names]
+    physical = ["gains.attitude.lam[0]", "gains.attitude.lam[1]", "gains.attitude.lam[2]", "plant.m"]
+    expected = ["sample", "variant", "scenario", "lam_scale", "mass_scale", *physical, *metric_names]
     assert set(table) == set(expected) | {"nu_att[0]", "nu_att[1]", "nu_att[2]"}
     for i in range(20):  # every variant of a sample ran on the same sampled values
         rows = _rows(table, i)
@@ -198,3 +199,26 @@ def test_memory_is_bounded_by_the_chunk_not_by_n(tmp_path, monkeypatch, capsys):
 def test_no_aux_no_adapt_switches_off_the_auxiliary_systems_and_adaptation_only():
     params = with_variant(jq.make("default", "A"), "no_aux_no_adapt")
     assert [float(x) for x in (params.switches.do, params.switches.aux, params.switches.adapt)] == [1.0, 0.0, 0.0]
+
+
+def test_results_file_carries_version_seed_hash_and_units_and_a_diverged_row_never_holds_the_bound(tmp_path):
+    config = load_config(RUN)
+    sampler = make_sampler(config)
+    storage.prepare(tmp_path, config, sampler.describe(), resume=False, overwrite=False)
+    flags = {"diverged": [True, False], "blowup": [True, False], "success": [False, True]}
+    flags |= {"bound_holds_kappa": [True, True], "bound_holds_kappa_prime": [True, True]}
+    fields = {f.name: np.zeros((2, 3) if f.name == "nu_att" else 2) for f in dataclasses.fields(Metrics)}
+    metrics = Metrics(**(fields | {k: np.asarray(v) for k, v in flags.items()}))
+    columns = {"sample": np.arange(2), "variant": np.array(["full"] * 2), **sampler.columns(sampler.draw(np.arange(2)))}
+    storage.write_chunk(tmp_path, 0, columns | storage.metric_columns(metrics), {"wall_s": 1.0})
+    storage.combine(tmp_path, 1)
+    path = tmp_path / storage.RESULTS
+    meta = json.loads(pq.read_schema(path).metadata[b"jaxquad"])
+    assert meta["seed"] == 11 and meta["jaxquad_version"] == jq.__version__
+    assert meta["config_hash"] == config.config_hash() and load_config(meta["config"]) == config
+    table = pq.read_table(path)
+    assert set(meta["units"]) == set(table.column_names)
+    units = meta["units"]
+    assert (units["mass_scale"], units["plant.m"], units["pos_ultimate"], units["nu_att[0]"]) == ("1", "kg", "m", "N m")
+    assert units["gains.attitude.lam[0]"] == "" and units["success"] == "bool"
+    assert table["bound_holds_kappa"].to_pylist() == table["bound_holds_kappa_prime"].to_pylist() == [False, True]

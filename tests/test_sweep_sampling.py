@@ -11,6 +11,7 @@ import pytest
 from scipy import stats
 
 import jaxquad as jq
+from jaxquad.plots import CHANNELS
 from jaxquad.sweep import load_config, make_sampler, sample, sample_one
 
 ROBUST = Path(__file__).resolve().parents[1] / "sweeps" / "robust.toml"
@@ -37,7 +38,7 @@ def test_sample_i_depends_only_on_seed_and_index(robust):
     reseeded = make_sampler(load_config(ROBUST, {"dtype": "float64", "seed": 1}))
     assert not np.allclose(reseeded.columns(reseeded.draw(np.arange(40)))["mass_scale"], whole["mass_scale"])
     f32 = make_sampler(load_config(ROBUST))  # the same draws in float32, rounded
-    np.testing.assert_array_equal(f32.columns(f32.draw(np.arange(40)))["d_scale[2]"], whole["d_scale[2]"])
+    np.testing.assert_array_equal(f32.columns(f32.draw(np.arange(40)))["d_scale_z"], whole["d_scale_z"])
     p32, _ = f32.params(f32.draw(np.arange(40)))
     p64, _ = sampler.params(sampler.draw(np.arange(40)))
     assert p32.plant.m.dtype == np.float32 and p64.plant.m.dtype == np.float64
@@ -76,7 +77,7 @@ def test_relative_forms_ties_channels_and_scenario_filters(robust):
         np.testing.assert_array_equal(params.plant.J[rows, 0], params.plant.J[rows, 1])  # Jx = Jy tied
         np.testing.assert_allclose(params.plant.J[rows, 0], 0.02 * cols["Jxy_scale"][rows], rtol=1e-15)
         np.testing.assert_allclose(params.plant.J[rows, 2], 0.04 * cols["Jz_scale"][rows], rtol=1e-15)
-        factors = np.stack([cols[f"d_scale[{c}]"][rows] for c in range(6)], axis=1)  # one factor per channel
+        factors = np.stack([cols[f"d_scale_{c}"][rows] for c in CHANNELS], axis=1)  # one factor per channel
         dist = params.disturbance
         np.testing.assert_allclose(dist.offset[rows], nominal.disturbance.offset * factors, rtol=1e-15)
         np.testing.assert_allclose(dist.step_amp[rows][..., 0], nominal.disturbance.step_amp[:, 0] * factors)
@@ -84,14 +85,21 @@ def test_relative_forms_ties_channels_and_scenario_filters(robust):
         np.testing.assert_array_equal(
             params.reference.amp[rows], np.broadcast_to(nominal.reference.amp, (rows.sum(), 3, 2))
         )
-        shifts = np.stack([cols[f"onset_shift[{c}]"][rows] for c in range(6)], axis=1)
+        shifts = np.stack([cols[f"onset_shift_{c}"][rows] for c in CHANNELS], axis=1)
         if s == "A":  # onsets shifted per channel
             np.testing.assert_allclose(dist.step_onset[rows][..., 0], nominal.disturbance.step_onset[:, 0] + shifts)
             assert np.all(np.abs(shifts) <= 0.5) and np.ptp(shifts) > 0.5
         else:  # scenario-A entry: B keeps its nominal onsets, and the column says it was not applied
             np.testing.assert_array_equal(dist.step_onset[rows][..., 0], np.zeros((rows.sum(), 6)))
             assert np.all(np.isnan(shifts))
-    assert np.corrcoef(cols["d_scale[0]"], cols["d_scale[1]"])[0, 1] < 0.5  # independent channels
+    assert np.corrcoef(cols["d_scale_x"], cols["d_scale_y"])[0, 1] < 0.5  # independent channels
+    # the physical values flown, by parameter path, beside the factors
+    np.testing.assert_array_equal(cols["plant.m"], params.plant.m)
+    np.testing.assert_array_equal(cols["plant.J[1]"], params.plant.J[:, 1])
+    np.testing.assert_array_equal(cols["disturbance.step_amp[2,0]"], params.disturbance.step_amp[:, 2, 0])
+    names = list(cols)
+    assert names.index("plant.m") == names.index("mass_scale") + 1
+    assert set(sampler.values(draws)) == set(sampler.describe()) and "plant.m" not in sampler.describe()
     one = sample_one(robust, 5)
     assert one.plant.m.shape == () and float(one.plant.m) == params.plant.m[5]
     np.testing.assert_array_equal(one.disturbance.step_amp, params.disturbance.step_amp[5])

@@ -389,5 +389,5 @@ def test_table2_failures_on_held_out_samples_are_tilt_cap_limit_cycles_of_the_dr
         ACTIVE, *worst["limit_shares"].values()
     )
     sampler = make_sampler(held, "float32")  # the listed values are that sample's own draw
-    drawn = sampler.columns(sampler.draw(np.array([worst["index"]])))
+    drawn = sampler.values(sampler.draw(np.array([worst["index"]])))
     assert worst["sampled"] == {k: float(v[0]) for k, v in drawn.items() if k != "scenario" and np.isfinite(v[0])}

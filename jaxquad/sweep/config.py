@@ -150,8 +150,12 @@ class SampleEntry(_Strict):
 
     @property
     def column(self) -> str:
-        """The results column (with [k] appended per channel when per_channel)."""
-        return self.name or self.paths[0]
+        """The results column (per channel with the channel's name appended, ``d_scale_x``): the
+        name, else the path, with ``_scale`` or ``_shift`` for a factor or offset (the path alone
+        names the physical value beside it)."""
+        if self.name:
+            return self.name
+        return self.paths[0] if self.mode == "set" else f"{self.paths[0]}_{self.mode}"
 
     def support(self) -> tuple[float, float]:
         """The smallest and largest value a draw can take."""

@@ -18,8 +18,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import jaxquad as jq
-from jaxquad import plots, runs  # plots selects the Agg backend
+from jaxquad import runs  # through jaxquad.plots: the Agg backend
 from jaxquad.sweep import storage
+from jaxquad.sweep.columns import MODE_WORDS, channel_name, entry_columns, paths_text, unit
 from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import sample_one
 from jaxquad.sweep.summary import wilson
@@ -70,79 +71,24 @@ def _binned(x: np.ndarray, success: np.ndarray) -> tuple[np.ndarray, np.ndarray,
     return centres, np.asarray(rates), np.maximum(np.asarray(bars).T, 0.0), labels
 
 
-# Names of the leading-axis channels of per-channel paths, by path prefix (first match wins).
-CHANNEL_NAMES = (
-    ("disturbance.", plots.CHANNELS),
-    ("gains.position.", plots.AXES),
-    ("limits.nu_pos", plots.AXES),
-    ("initial.p", plots.AXES),
-    ("initial.v", plots.AXES),
-    ("plant.J", ("Jx", "Jy", "Jz")),
-    ("nominal.J", ("Jx", "Jy", "Jz")),
-    ("gains.attitude.", plots.ANGLES),
-    ("limits.tau_", plots.ANGLES),
-    ("limits.nu_att", plots.ANGLES),
-    ("bounds.bhat_", plots.ANGLES),
-    ("initial.eta", plots.ANGLES),
-    ("initial.omega", plots.ANGLES),
-)
-MODE_WORDS = {"set": "value of", "scale": "factor on the nominal", "shift": "offset from the nominal"}
-# Units of set or shifted values by leaf (a factor is dimensionless); amplitudes by channel.
-UNITS = {
-    "plant.m": "kg", "plant.J": "kg m^2", "plant.l": "m", "plant.g": "m/s^2", "nominal.m": "kg",
-    "nominal.J": "kg m^2", "nominal.l": "m", "step_onset": "s", "step_rise": "s", "sin_omega": "rad/s",
-    "sin_phase": "rad", "pwc_duration": "s", "limits.thrust": "N", "limits.tau": "N m", "limits.tilt_max": "rad",
-    "limits.uz_min": "N", "limits.nu_pos": "N", "limits.nu_att": "N m", "initial.p": "m", "initial.v": "m/s",
-    "initial.eta": "rad", "initial.omega": "rad/s",
-}  # fmt: skip
-AMPLITUDES = ("disturbance.offset", "disturbance.step_amp", "disturbance.sin_amp", "disturbance.pwc_values")
-
-
-def channel_name(path: str, k: int) -> str:
-    """The name of channel k of a per-channel path (``disturbance.*``: x, y, z, phi, theta,
-    psi), or ``[k]`` where the path has no named channels."""
-    names = next((n for prefix, n in CHANNEL_NAMES if path.startswith(prefix)), ())
-    return names[k] if k < len(names) else f"[{k}]"
-
-
-def _paths_text(paths: list[str]) -> str:
-    """Tied paths in short form: several disturbance amplitudes -> "disturbance amplitudes"; three or
-    more under one parent, a.x, a.y, a.z -> a.{x, y, z}."""
-    if len(paths) > 1 and all(p in AMPLITUDES for p in paths):
-        return "disturbance amplitudes"
-    heads = {p.rpartition(".")[0] for p in paths}
-    if len(paths) > 2 and len(heads) == 1 and "" not in heads:
-        return f"{heads.pop()}.{{{', '.join(p.rpartition('.')[2] for p in paths)}}}"
-    return ", ".join(paths)
-
-
-def unit(path: str, k: int | None = None) -> str:
-    """The unit of a value at ``path`` (channel ``k`` for disturbance amplitudes), or "" when unknown."""
-    if path.startswith(AMPLITUDES):
-        return "" if k is None else plots.ACCELERATION_UNITS[k]
-    return next((u for key, u in UNITS.items() if key in path), "")
-
-
 def column_labels(config, columns: list[str]) -> dict[str, tuple[str, str]]:
     """Per result column of a sweep ``config``: (panel title, x-axis label). Per-channel
-    columns (``name[k]``) are named by their channel, and entries restricted to some scenarios
+    columns (``d_scale_x``) are named by their channel, and entries restricted to some scenarios
     say so in the title."""
-    entries = {e.column: e for e in config.sample if e.path != "scenario"}
+    known = entry_columns(config)
     labels = {}
     for column in columns:
-        base, bracket, index = column.partition("[")
-        entry = entries.get(base if bracket else column)
-        if entry is None:
+        if column not in known:
             labels[column] = (column, column)
             continue
+        entry, k = known[column]
         only = "" if entry.scenarios is None else f" (scenario {', '.join(entry.scenarios)} only)"
-        what = f"{MODE_WORDS[entry.mode]} {_paths_text(entry.paths)}"
-        k = int(index.rstrip("]")) if bracket and index.rstrip("]").isdigit() else None
+        what = f"{MODE_WORDS[entry.mode]} {paths_text(entry.paths)}"
         units = "" if entry.mode == "scale" else unit(entry.paths[0], k)  # a factor has none
         suffix = f" ({units})" if units else ""
         if k is not None:
             name = channel_name(entry.paths[0], k)
-            labels[column] = (f"{base}, channel {name}{only}", f"{what} [{name}]{suffix}")
+            labels[column] = (f"{entry.column}, channel {name}{only}", f"{what} [{name}]{suffix}")
         else:
             labels[column] = (f"{column}{only}", f"{what}{suffix}")
     return labels

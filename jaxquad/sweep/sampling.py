@@ -28,6 +28,7 @@ import jaxquad as jq
 from jaxquad._pytree import _split
 from jaxquad.io.disturbance_io import disturbance_from_dict
 from jaxquad.io.gains_io import gains_from_dict
+from jaxquad.sweep import columns
 from jaxquad.sweep.config import SCENARIO_PATH, SampleEntry, SweepConfig
 
 _NORMAL = NormalDist()
@@ -92,28 +93,52 @@ class Sampler:
                 values.append(drawn)
         return Draws(indices=indices, scenario=scenario, values=values)
 
+    def values(self, draws: Draws) -> dict[str, np.ndarray]:
+        """The sampled values: ``scenario`` and each entry's draws (per channel by name,
+        ``d_scale_x`` ... ``d_scale_psi``); NaN where an entry's ``scenarios`` excludes the sample's
+        scenario."""
+        return dict(self._columns(draws, physical=False))
+
     def columns(self, draws: Draws) -> dict[str, np.ndarray]:
-        """Result columns: ``scenario`` and each entry's drawn values (per channel ``name[k]``);
-        NaN where an entry's ``scenarios`` excludes the sample's scenario."""
-        out = {"scenario": draws.scenario.astype(str)}
-        for entry, value in zip(self.entries, draws.values, strict=True):
+        """Result columns: :meth:`values`, each factor or offset followed by the physical values it
+        gives (the parameter elements flown, named by path: ``plant.m`` in kg beside ``mass_scale``)."""
+        return dict(self._columns(draws, physical=True))
+
+    def _columns(self, draws: Draws, physical: bool) -> list[tuple[str, np.ndarray]]:
+        leaves = self.leaves(draws) if physical else []
+        n = len(draws.indices)
+        out = [("scenario", draws.scenario.astype(str))]
+        for entry, targets, value in zip(self.entries, self.targets, draws.values, strict=True):
             applies = _applies(entry, draws.scenario)
             shown = np.where(applies[:, None] if value.ndim == 2 else applies, value, np.nan)
             if entry.per_channel:
-                out |= {f"{entry.column}[{k}]": shown[:, k] for k in range(shown.shape[1])}
+                path = entry.paths[0]
+                out += [(columns.channel_column(entry.column, path, k), shown[:, k]) for k in range(shown.shape[1])]
             else:
-                out[entry.column] = shown
+                out.append((entry.column, shown))
+            if not physical or entry.mode == "set":  # a set value is the parameter value already
+                continue
+            for t in targets:
+                for position in np.ndindex(t.shape):
+                    index = t.index + position
+                    leaf = leaves[t.leaf]
+                    element = leaf[(slice(None), *index)] if self.batched[t.leaf] else np.full(n, leaf[index])
+                    out.append((columns.path_column(self.names[t.leaf], index), element.astype(np.float64)))
         return out
 
     def describe(self) -> dict[str, str]:
         """What each sampled column holds (for the manifest and the report)."""
         out = {"scenario": f"scenario, {_law(self.config.scenario_entry)}"}
         for entry, channels in zip(self.entries, self.channels, strict=True):
-            what = {"set": "value of", "scale": "factor on the nominal", "shift": "offset from the nominal"}[entry.mode]
             only = "" if entry.scenarios is None else f" (scenarios {', '.join(entry.scenarios)} only)"
-            text = f"{what} {' = '.join(entry.paths)}"
+            text = f"{columns.MODE_WORDS[entry.mode]} {' = '.join(entry.paths)}"
             if entry.per_channel:
-                out |= {f"{entry.column}[{k}]": f"{text}, index [{k}], {_law(entry)}{only}" for k in range(channels)}
+                path = entry.paths[0]
+                out |= {
+                    columns.channel_column(entry.column, path, k): f"{text}, channel {columns.channel_name(path, k)}, "
+                    f"{_law(entry)}{only}"
+                    for k in range(channels)
+                }
             else:
                 out[entry.column] = f"{text}, {_law(entry)}{only}"
         return out
@@ -277,12 +302,12 @@ def _check_overlaps(entries: list[SampleEntry], targets: list[list[Target]], nam
 def _check_columns(entries: list[SampleEntry], channels: list[int]) -> None:
     """Result column names must be distinct and must not shadow the fixed columns or a metric."""
     reserved = {"sample", "variant", "scenario", *(f.name for f in dataclasses.fields(jq.Metrics))}
-    columns = [
-        f"{e.column}[{k}]" if e.per_channel else e.column
+    names = [
+        columns.channel_column(e.column, e.paths[0], k) if e.per_channel else e.column
         for e, c in zip(entries, channels, strict=True)
         for k in range(c)
     ]
-    clash = sorted({c for c in columns if columns.count(c) > 1 or c.partition("[")[0] in reserved})
+    clash = sorted({c for c in names if names.count(c) > 1 or c.partition("[")[0] in reserved})
     if clash:
         raise ValueError(f"sample entry names give the column(s) {clash}, which are taken: rename with 'name'")
 

@@ -2,7 +2,8 @@
 
     DIR/manifest.json          config, its hash, chunk plan, column meanings
     DIR/chunks/chunk_NNNNNN.parquet   rows of one chunk; timing in the file's metadata
-    DIR/results.parquet        every chunk in order: one row per (sample, variant)
+    DIR/results.parquet        every chunk in order: one row per (sample, variant); the version,
+                               seed, config hash and column units in the file's metadata
 
 Every file is written to a temporary name in the same folder and renamed (``os.replace``),
 so a chunk file exists only when complete: a run killed at any point (Ctrl-C, ``kill -9``)
@@ -23,7 +24,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from jaxquad import __version__
 from jaxquad.sim.metrics import Metrics
+from jaxquad.sweep.columns import column_units
 from jaxquad.sweep.config import SweepConfig
 
 FORMAT = "jaxquad-sweep/1"
@@ -128,7 +131,27 @@ def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
             out |= {f"{field.name}[{k}]": value[:, k] for k in range(value.shape[1])}
         else:
             out[field.name] = value
-    return out
+    return _judged(out)
+
+
+def _judged(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The UUB bound check is not judged on a diverged run: ``bound_holds_*`` is False there
+    (the ``diverged`` column says why)."""
+    for name in ("bound_holds_kappa", "bound_holds_kappa_prime"):
+        columns[name] = columns[name] & ~columns["diverged"]
+    return columns
+
+
+def results_metadata(out: str | Path, columns: list[str]) -> dict[bytes, bytes]:
+    """results.parquet's file metadata under the key ``jaxquad``: the package version, the
+    config's seed and hash (as in the manifest), the config itself and every column's unit."""
+    manifest = read_manifest(out)
+    config = SweepConfig.model_validate(manifest["config"])
+    meta = {
+        "format": FORMAT, "jaxquad_version": __version__, "seed": config.seed,
+        "config_hash": manifest["config_hash"], "config": manifest["config"], "units": column_units(config, columns),
+    }  # fmt: skip
+    return {_META_KEY: json.dumps(meta).encode()}
 
 
 def write_chunk(out: str | Path, chunk: int, columns: dict[str, np.ndarray], meta: dict) -> None:
@@ -158,7 +181,9 @@ def combine(out: str | Path, count: int) -> Path:
         writer = None
         for chunk in range(count):
             table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
-            writer = writer or pq.ParquetWriter(path, table.schema)
+            if writer is None:
+                schema = table.schema.with_metadata(results_metadata(out, table.column_names))
+                writer = pq.ParquetWriter(path, schema)
             writer.write_table(table)
         writer.close()
 

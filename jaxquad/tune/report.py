@@ -77,7 +77,7 @@ def evaluate(gain_sets: dict[str, Gains], config: SweepConfig, n: int, dtype: st
     drawn: dict[str, list] = {}
     for start in tqdm(range(0, n, CHUNK), desc=f"held-out {config.name}", disable=not progress):
         draws = sampler.draw(np.arange(start, min(n, start + CHUNK)))
-        for key, value in sampler.columns(draws).items():
+        for key, value in sampler.values(draws).items():
             drawn.setdefault(key, []).append(value)
         params, _ = sampler.params(draws)
         for name, gains in gain_sets.items():
