@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from jaxquad import configs
 from jaxquad.cli import options
 
 
@@ -26,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
 
     given = {"steps": args.steps, "report_samples": args.report_samples}
     overrides = {k: v for k, v in given.items() if v is not None}
-    config = tune.load_tune_config(configs.resolve("tuning", args.config), overrides)
+    config = tune.load_tune_config(args.config, overrides)  # a path or a shipped name
     options.enable_dtype(config.dtype)
     result = tune.run(config, args.out, resume=args.resume, baselines=not args.no_baselines, progress=not args.quiet)
     summary = result.report

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pydantic
 
+from jaxquad import configs
 from jaxquad.io import toml_io
 from jaxquad.io.disturbance_io import disturbance_from_dict
 from jaxquad.io.gains_io import gains_from_dict, gains_to_dict, load_gains
@@ -44,12 +45,13 @@ def _message(error: pydantic.ValidationError, where: str, data: dict) -> str:
 
 
 def load_config(source: str | Path | dict, overrides: dict | None = None) -> SweepConfig:
-    """Read and validate a sweep config from a TOML file or a mapping; ``overrides`` replace
-    top-level keys (e.g. {"n_samples": 100}). A ``gains`` or ``disturbance`` path is relative to the file."""
+    """Read and validate a sweep config from a TOML file, a shipped name (``default``; ``jaxquad
+    list``) or a mapping; ``overrides`` replace top-level keys (e.g. {"n_samples": 100}). A
+    ``gains`` or ``disturbance`` path is relative to the file."""
     if isinstance(source, dict):
         data, where, folder = dict(source), "sweep config", Path.cwd()
     else:
-        path = Path(source)
+        path = configs.resolve("sweeps", source)
         data = toml_io.load(path, "sweep config")
         data.setdefault("name", path.stem)
         where, folder = f"sweep config {str(path)!r}", path.parent

@@ -47,6 +47,7 @@ from typing import Annotated, Literal
 
 import pydantic
 
+from jaxquad import configs
 from jaxquad.io import toml_io
 from jaxquad.io.gains_io import pydantic_message
 from jaxquad.tune.objective import Weights
@@ -140,11 +141,12 @@ class TuneConfig(_Strict):
 
 
 def load_tune_config(source: str | Path | dict, overrides: dict | None = None) -> TuneConfig:
-    """Read and validate a tuning config (a TOML path or a mapping); ``overrides`` replace top-level
-    keys (e.g. {"steps": 5})."""
+    """Read and validate a tuning config (a TOML path, a shipped name such as ``robust``, or a
+    mapping); ``overrides`` replace top-level keys (e.g. {"steps": 5})."""
     if isinstance(source, dict):
         data, where = dict(source), "tune config"
     else:
+        source = configs.resolve("tuning", source)
         data, where = toml_io.load(source, "tune config"), f"tune config {str(source)!r}"
         data["base_dir"] = str(Path(source).parent)
     data.update(overrides or {})
