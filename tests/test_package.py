@@ -59,6 +59,8 @@ def test_a_wheel_installed_outside_the_repository_runs_shipped_configs_by_name(t
     # The wheel is built from the tree; the fresh venv gets the wheel alone (--no-deps) and sees the
     # dependencies through a path entry to this environment's site-packages (no editable finder:
     # its .pth files are not processed), so nothing is downloaded and jaxquad comes from the wheel.
+    # About 30 s on 2 cores (build, install, `jaxquad list`, a 2-sample sweep by shipped names),
+    # so it runs in make test.
     wheels = tmp_path / "wheels"
     pip = [sys.executable, "-m", "pip"]
     _run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", str(ROOT), "-w", str(wheels)], tmp_path)
@@ -79,22 +81,17 @@ def test_a_wheel_installed_outside_the_repository_runs_shipped_configs_by_name(t
     assert where.startswith(str(venv)), where
     listing = _run([*jaxquad, "list"], tmp_path)
     assert "recommended" in listing and "robust_slow_adaptation" in listing and str(venv) in listing
-    _run([*jaxquad, "simulate", "--scenario", "B", "--gains", "recommended", "--T", "0.05", "--out", "run"], tmp_path)
-    assert (tmp_path / "run" / "metrics.json").is_file()
-    _run(
-        [
-            *jaxquad,
-            "sweep",
-            "default",
-            "--n",
-            "2",
-            "--chunk-size",
-            "2",
-            "--no-plots",
-            "--no-progress",
-            "--out",
-            "sweep",
-        ],
-        tmp_path,
-    )
+    sweep = [
+        "sweep",
+        "default",
+        "--gains",
+        "recommended",
+        "--n",
+        "2",
+        "--chunk-size",
+        "2",
+        "--no-plots",
+        "--no-progress",
+    ]
+    _run([*jaxquad, *sweep, "--out", "sweep"], tmp_path)
     assert (tmp_path / "sweep" / "results.parquet").is_file()
