@@ -3,8 +3,13 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+
+from jaxquad.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 FIGURES = ("trajectory_3d", "position", "attitude", "inputs", "observer", "estimates", "lyapunov")
 SPEC_KEYS = (
@@ -75,3 +80,15 @@ def jax_leaves(tree):
     import jax
 
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_list_names_every_shipped_file_and_commands_take_the_names(tmp_path, capsys):
+    assert main(["list"]) == 0
+    listed = capsys.readouterr().out
+    for kind in ("sweeps", "tuning", "attacks", "gains"):
+        for path in (ROOT / kind).glob("*.toml"):
+            assert f"  {path.stem} " in listed, path
+    assert "recommended" in listed
+    assert main(["simulate", "--scenario", "A", "--gains", "recommended", "--T", "0.02", "--out", str(tmp_path)]) == 0
+    assert main(["sweep", "no_such_config", "--out", str(tmp_path / "s")]) == 2
+    assert "no shipped sweep config of that name" in capsys.readouterr().err
