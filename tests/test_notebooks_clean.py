@@ -4,6 +4,7 @@ Strip a notebook before committing it with ``.venv/bin/nbstripout notebooks/NAME
 """
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -50,3 +51,15 @@ def test_checks_catch_an_executed_notebook(tmp_path):
     copy.write_text(json.dumps(nb, indent=1))
     assert _dirty_cells(copy) == [first]
     assert _verify([copy]).returncode != 0
+
+
+INTERNAL = ("runner", "storage", "report", "variants", "sampling", "loading", "columns")
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebooks_use_only_the_public_names(path):
+    # the study internals stay out of the notebooks: jaxquad.sweep's exports, the pipelines' run
+    code = "\n".join("".join(c["source"]) for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code")
+    used = {m for m in INTERNAL if f"jaxquad.sweep.{m}" in code or f"sweep import {m}" in code}
+    assert not used, f"{path.name} imports jaxquad.sweep internals: {sorted(used)}"
+    assert not re.findall(r"\w\._[a-z]\w*", code), f"{path.name} uses a private name"
