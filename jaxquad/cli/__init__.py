@@ -12,7 +12,8 @@ import argparse
 import importlib
 import sys
 
-# name -> help; jaxquad.cli.<name> defines add_arguments(parser) and run(args) -> int
+# name -> help; jaxquad.cli.<module> defines add_arguments(parser) and run(args) -> int, the module
+# named as the command except where that would shadow a builtin in this package
 COMMANDS = {
     "simulate": "one scenario: metrics.json, trajectory.npz and figures",
     "reproduce": "both scenarios under both presets: the paper's Figures 1-10 and a table",
@@ -21,6 +22,7 @@ COMMANDS = {
     "attack": "worst-case disturbance within bounds: gradient ascent against random search",
     "list": "the configs and gain sets that ship with the package, by the names the commands take",
 }
+MODULES = {"list": "listing"}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -36,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     modules = {}
     for name, help_text in COMMANDS.items():
-        module = importlib.import_module(f"jaxquad.cli.{name}")
+        module = importlib.import_module(f"jaxquad.cli.{MODULES.get(name, name)}")
         module.add_arguments(sub.add_parser(name, help=help_text, description=help_text))
         modules[name] = module
     args = parser.parse_args(argv)

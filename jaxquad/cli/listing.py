@@ -1,6 +1,6 @@
 """``jaxquad list``: the sweep, tuning and attack configs and gain sets that ship with the
 package; each command takes such a name in place of a path (``jaxquad sweep default``,
-``--gains recommended``)."""
+``--gains recommended``). The module is ``listing``, since ``list`` would shadow the builtin."""
 
 from __future__ import annotations
 
