@@ -13,7 +13,7 @@ from typing import Any
 def add_run_options(parser: argparse.ArgumentParser, dtype: str = "float64") -> None:
     """Options shared by every command that builds parameters."""
     parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper (as printed)")
-    parser.add_argument("--gains", type=Path, help="gains file (SPEC Section 9 TOML); default Table 2")
+    parser.add_argument("--gains", type=Path, help="gains file (TOML, docs/model.md §9); default Table 2")
     parser.add_argument("--disturbance", type=Path, help="disturbance file (TOML, see jaxquad.io.disturbance_io)")
     parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
     parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")

@@ -34,7 +34,7 @@ from jaxquad.sim import adjoint, layout, reference_rollout
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
 
-DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (SPEC Section 7)
+DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (docs/model.md §7)
 BLOCK = 256  # samples per device and block: the rows of one step stay in the L2 cache (RESULTS.md)
 LANES = 16  # blocks are multiples of this (the widest float32 vector), so no sample runs in a loop tail
 
