@@ -131,7 +131,7 @@ def _judged(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The UUB bound check is not judged on a diverged run: ``bound_holds_*`` is False there
     (the ``diverged`` column says why)."""
     for name in ("bound_holds_kappa", "bound_holds_kappa_prime"):
-        columns[name] = columns[name] & ~columns["diverged"]
+        columns[name] = columns[name].astype(bool) & ~columns["diverged"].astype(bool)
     return columns
 
 
