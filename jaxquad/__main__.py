@@ -1,7 +1,5 @@
 """``python -m jaxquad`` runs the command line."""
 
-import sys
+from jaxquad.cli import entry
 
-from jaxquad.cli import main
-
-sys.exit(main())
+entry()
