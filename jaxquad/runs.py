@@ -4,15 +4,21 @@ and seven figures) and the paper's reproduction, both scenarios under both prese
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import jax
+import numpy as np
+
 from jaxquad import plots
 from jaxquad.io import run_io
+from jaxquad.model import closed_loop
 from jaxquad.model.disturbance import Disturbance
 from jaxquad.model.params import Gains, Params
 from jaxquad.model.presets import PRESETS, SCENARIOS, build_params
+from jaxquad.model.validation import check_horizon, check_params
 from jaxquad.sim.compiled import DEFAULT_HORIZON, simulate_timed
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, Trajectory
@@ -43,6 +49,33 @@ def save(
     return record
 
 
+# bytes of a saved point per state value: the state, the outputs (about as many values again),
+# the Lyapunov functions and XLA's copy of the stacked result on its way to the host
+_BYTES_FACTOR = 4
+MEMORY_SHARE = 0.8  # of the machine's memory a run's trajectory may take
+
+
+def machine_memory() -> int:
+    """Physical memory of this machine in bytes."""
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+
+
+def check_memory(params: Params, horizon: Horizon, save_every: int) -> None:
+    """Raise ``ValueError`` when the trajectory kept (every ``save_every``-th of the N + 1
+    points) would not fit in ``MEMORY_SHARE`` of the machine's memory (an estimate)."""
+    n = check_horizon(horizon.T, horizon.dt, save_every)
+    values = sum(int(np.size(x)) for x in jax.tree.leaves(closed_loop.init(params)))
+    itemsize = np.dtype(jax.tree.leaves(params)[0].dtype).itemsize
+    need = (n // save_every + 1) * values * itemsize * _BYTES_FACTOR
+    have = machine_memory()
+    if need > MEMORY_SHARE * have:
+        raise ValueError(
+            f"T = {horizon.T!r} s at dt = {horizon.dt!r} s with save_every = {save_every}: the trajectory needs about "
+            f"{need / 2**30:.3g} GiB, more than {MEMORY_SHARE:.0%} of this machine's {have / 2**30:.3g} GiB; "
+            "shorten T or raise --save-every"
+        )
+
+
 def simulate(
     params: Params,
     out: str | Path,
@@ -53,6 +86,8 @@ def simulate(
 ) -> dict:
     """Check, compile and run ``params`` (timed apart) and :func:`save` the run into ``out``; the
     record holds the metrics, compile_s and run_s."""
+    check_params(params)
+    check_memory(params, horizon, save_every)
     metrics, traj, timing = simulate_timed(params, horizon, save_every)
     return save(out, metrics, traj, params, title, names, extra=timing)
 
@@ -69,13 +104,18 @@ def reproduce(
     """Scenarios A and B under both presets into ``out/<scenario>_<preset>/`` (the paper's Figures
     1-10 as fig01...fig10) and ``out/comparison.md``; returns the records by run name."""
     out = Path(out)
-    records = {}
+    runs = {}
     for preset in PRESETS:
-        for scenario in SCENARIOS:
+        for scenario in SCENARIOS:  # every run checked before the first is compiled
             params = build_params(preset, scenario, dtype, gains=gains, disturbance=disturbance, overrides=overrides)
-            name = f"{scenario}_{preset}"
-            title = f"scenario {scenario}, {preset}"
-            records[name] = simulate(params, out / name, horizon, 10, title, PAPER_FIGURES[scenario])
+            check_params(params)
+            check_memory(params, horizon, 10)
+            runs[scenario, preset] = params
+    records = {}
+    for (scenario, preset), params in runs.items():
+        title = f"scenario {scenario}, {preset}"
+        records[f"{scenario}_{preset}"] = simulate(params, out / f"{scenario}_{preset}", horizon, 10, title,
+                                                   PAPER_FIGURES[scenario])  # fmt: skip
     (out / "comparison.md").write_text(comparison_table(records, dtype, horizon))
     return records
 

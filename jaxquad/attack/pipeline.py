@@ -20,8 +20,10 @@ from jaxquad.attack import config as attack_config
 from jaxquad.attack import report, search
 from jaxquad.attack.config import AttackConfig
 from jaxquad.io.gains_io import load_gains
+from jaxquad.io.out_dir import check_out
 from jaxquad.model.presets import build_params
 from jaxquad.model.validation import check_horizon, check_params
+from jaxquad.runs import check_memory
 from jaxquad.sim.compiled import DEFAULT_HORIZON
 from jaxquad.sim.rollout import Horizon
 
@@ -41,13 +43,15 @@ def run(
     save_every: int = 10,
     overrides: Mapping[str, Any] | None = None,
     progress: bool = True,
+    overwrite: bool = False,
 ) -> dict:
     """Attack the closed loop of ``scenario`` under ``preset`` (with ``overrides`` by parameter
     path, as :func:`jaxquad.build_params`) within the bounds of ``config`` (an attack config or
     its file), for Table 2 gains and for the ``gains`` file when given, into ``out/<table2|tuned>/``;
     ``restarts``, ``steps`` and ``seed`` replace the config's. Returns the record written as
-    ``out/report.json``."""
-    out = Path(out)
+    ``out/report.json``. Everything is checked before any compute; an ``out`` holding files is
+    refused unless ``overwrite``."""
+    out = check_out(out, replace=overwrite)
     check_horizon(horizon.T, horizon.dt, save_every)
     source = "the given config" if isinstance(config, AttackConfig) else str(config)
     cfg = config if isinstance(config, AttackConfig) else attack_config.load_config(config)
@@ -61,6 +65,7 @@ def run(
         gain_sets["tuned"] = build_params(preset, scenario, dtype, gains=load_gains(gains, dtype), overrides=overrides)
     for params in gain_sets.values():
         check_params(params)
+        check_memory(params, horizon, save_every)
 
     out.mkdir(parents=True, exist_ok=True)
     common = f"--scenario {scenario} --preset {preset} --T {T} --dt {dt} --dtype {dtype}"

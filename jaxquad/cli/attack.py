@@ -18,21 +18,24 @@ from jaxquad.cli import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="attack config (TOML), e.g. attacks/default.toml")
+    parser.add_argument("config", type=options.existing_file, help="attack config (TOML), e.g. attacks/default.toml")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--scenario", default="A", help="reference of scenario A (default) or B")
-    parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper")
-    parser.add_argument("--gains", type=Path, help="tuned gains file (SPEC Section 9 TOML), attacked after Table 2")
-    parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
-    parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")
-    parser.add_argument("--dtype", default="float64", choices=("float32", "float64"), help="default float64")
+    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier attack in --out")
+    parser.add_argument("--scenario", default="A", choices=("A", "B"), help="reference of scenario A (default) or B")
+    parser.add_argument("--preset", default="default", choices=("default", "paper"),
+                        help="default (the spec's flying preset) or paper")  # fmt: skip
+    parser.add_argument("--gains", type=options.existing_file,
+                        help="tuned gains file (SPEC Section 9 TOML), attacked after Table 2")  # fmt: skip
+    options.add_horizon(parser)
+    parser.add_argument("--dtype", default="float64", choices=options.DTYPES, help="default float64")
     parser.add_argument(
         "--restarts", type=options.positive, help="restarts of the ascent (batch size); default from config"
     )
     parser.add_argument("--steps", type=options.positive, help="gradient evaluations per restart; default from config")
-    parser.add_argument("--seed", type=int, help="random seed; default from config")
-    parser.add_argument("--save-every", type=int, default=10, help="keep every n-th step in the replay's trajectory")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--seed", type=options.non_negative, help="random seed; default from config")
+    parser.add_argument("--save-every", type=options.positive, default=10,
+                        help="keep every n-th step in the replay's trajectory (default 10)")  # fmt: skip
+    options.add_progress(parser)
     options.add_overrides(parser, "override a parameter of the attacked closed loop, e.g. plant.m=2.4 (repeatable)")
 
 
@@ -56,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         save_every=args.save_every,
         overrides=options.overrides(args.overrides),
         progress=not args.no_progress,
+        overwrite=args.overwrite,
     )
     print(report.table(record), end="")
     print(f"wrote {args.out}/report.json and {', '.join(f'{args.out}/{k}/' for k in record['runs'])}")

@@ -1,24 +1,40 @@
 """What the commands share: the options that build parameters and their values, 64-bit mode,
-and argument types."""
+and argument types that refuse a bad value with a one-line message naming it."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+DTYPES = ("float32", "float64")
+
 
 def add_run_options(parser: argparse.ArgumentParser, dtype: str = "float64") -> None:
     """Options shared by every command that builds parameters."""
-    parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper (as printed)")
-    parser.add_argument("--gains", type=Path, help="gains file (SPEC Section 9 TOML); default Table 2")
-    parser.add_argument("--disturbance", type=Path, help="disturbance file (TOML, see jaxquad.io.disturbance_io)")
-    parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
-    parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")
-    parser.add_argument("--dtype", default=dtype, choices=("float32", "float64"), help=f"default {dtype}")
+    parser.add_argument("--preset", default="default", choices=("default", "paper"),
+                        help="default (the spec's flying preset) or paper (as printed)")  # fmt: skip
+    parser.add_argument("--gains", type=existing_file, help="gains file (SPEC Section 9 TOML); default Table 2")
+    parser.add_argument("--disturbance", type=existing_file, help="disturbance file (TOML, jaxquad.io.disturbance_io)")
+    add_horizon(parser)
+    parser.add_argument("--dtype", default=dtype, choices=DTYPES, help=f"default {dtype}")
     add_overrides(parser, "override a parameter, e.g. plant.m=2.4 or limits.tau_max=[5,5,5] (repeatable)")
+
+
+def add_horizon(parser: argparse.ArgumentParser) -> None:
+    """--T and --dt (positive, finite)."""
+    parser.add_argument("--T", type=positive_float, default=20.0, help="horizon in s (default 20)")
+    parser.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in s (default 1e-3)")
+
+
+def add_progress(parser: argparse.ArgumentParser) -> None:
+    """--no-progress (alias --quiet): no progress bars."""
+    parser.add_argument("--no-progress", "--quiet", dest="no_progress", action="store_true", help="no progress bars")
 
 
 def add_overrides(parser: argparse.ArgumentParser, help_text: str) -> None:
@@ -34,15 +50,32 @@ def enable_dtype(dtype: str) -> None:
         jax.config.update("jax_enable_x64", True)
 
 
+def _numeric(value: Any) -> bool:
+    """A number or a rectangular (nested) list of numbers, booleans excluded."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, int | float):
+        return True
+    if not isinstance(value, list) or not value or not all(_numeric(v) for v in value):
+        return False
+    try:
+        return np.asarray(value, np.float64).dtype == np.float64
+    except ValueError:  # ragged
+        return False
+
+
 def parse_override(text: str) -> tuple[str, Any]:
-    """'plant.m=2.4' -> ('plant.m', 2.4); values are JSON (numbers, lists; inf and nan allowed)."""
+    """'plant.m=2.4' -> ('plant.m', 2.4); values are JSON numbers or rectangular lists of them
+    (inf and nan allowed)."""
     path, sep, raw = text.partition("=")
-    if not sep or not path:
+    if not sep or not path.strip():
         raise ValueError(f"--set {text!r}: expected PATH=VALUE, e.g. plant.m=2.4")
     try:
         value = json.loads(re.sub(r"\binf\b", "Infinity", re.sub(r"\bnan\b", "NaN", raw)))
     except json.JSONDecodeError:
-        raise ValueError(f"--set {text!r}: value {raw!r} is not a number or a list of numbers") from None
+        value = None
+    if not _numeric(value):
+        raise ValueError(f"--set {text!r}: value {raw!r} of {path} is not a number or a rectangular list of numbers")
     return path, value
 
 
@@ -63,9 +96,40 @@ def run_values(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def positive(text: str) -> int:
-    """An argparse type: a positive integer."""
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+def _integer(minimum: int, words: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"must be {words}, got {text!r}")
+        return value
+
+    parse.__doc__ = f"An argparse type: {words}."
+    return parse
+
+
+positive = _integer(1, "a positive integer")
+non_negative = _integer(0, "an integer >= 0")
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
     return value
+
+
+def existing_file(text: str) -> Path:
+    """An argparse type: the path of an existing file (not a folder)."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{text!r}: no such file")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{text!r}: is a folder, not a file")
+    return path

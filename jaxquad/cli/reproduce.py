@@ -7,14 +7,17 @@ import argparse
 from pathlib import Path
 
 from jaxquad.cli import options
+from jaxquad.io.out_dir import check_out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier run in --out")
     options.add_run_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    check_out(args.out, replace=args.overwrite)
     options.enable_dtype(args.dtype)
     import jaxquad as jq
     from jaxquad import runs

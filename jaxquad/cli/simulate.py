@@ -7,16 +7,21 @@ import argparse
 from pathlib import Path
 
 from jaxquad.cli import options
+from jaxquad.io.out_dir import check_out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", required=True, help="A (constant disturbances) or B (time-varying)")
-    parser.add_argument("--save-every", type=int, default=10, help="keep every n-th step in trajectory.npz")
+    parser.add_argument("--scenario", required=True, choices=("A", "B"),
+                        help="A (constant disturbances) or B (time-varying)")  # fmt: skip
+    parser.add_argument("--save-every", type=options.positive, default=10,
+                        help="keep every n-th step in trajectory.npz (default 10)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier run in --out")
     options.add_run_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    check_out(args.out, replace=args.overwrite)
     options.enable_dtype(args.dtype)
     import jaxquad as jq
     from jaxquad import runs

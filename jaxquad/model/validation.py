@@ -119,12 +119,17 @@ def _check_initial_estimates(values: dict[str, np.ndarray]) -> None:
             )
 
 
+MAX_STEPS = 2**31 - 1  # the scan's step counter is an int32
+
+
 def check_horizon(T: float, dt: float, save_every: int | None = None) -> int:
     """Raise ``ValueError`` unless dt > 0, T > 0 and T is a whole number of steps; returns N."""
     for name, value in (("dt", dt), ("T", T)):
         if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
             raise ValueError(f"{name} = {value!r}: must be a finite number > 0 (s)")
     n = round(T / dt)
+    if n > MAX_STEPS:
+        raise ValueError(f"T = {T!r}, dt = {dt!r}: {n:.3g} steps, more than the {MAX_STEPS} a run can count (int32)")
     if n < 1 or abs(T / dt - n) > 1e-9 * max(n, 1):
         raise ValueError(f"T = {T!r}: must be a whole number of steps of dt = {dt!r} (T/dt = {T / dt!r})")
     if save_every is not None and (not isinstance(save_every, int) or save_every < 1 or n % save_every):
