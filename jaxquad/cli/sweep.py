@@ -1,6 +1,6 @@
 """``jaxquad sweep``: run a Monte Carlo sweep from a config, or rebuild its report.
 
-    jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C]
+    jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C] [--T T] [--dt DT]
                   [--dtype float32|float64] [--gains FILE] [--disturbance FILE] [--seed S] [--worst K] [--no-plots]
     jaxquad sweep --report DIR [--worst K]
 
@@ -14,11 +14,11 @@ their trajectories).
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 from jaxquad.cli import options
 from jaxquad.io import toml_io
+from jaxquad.io.out_dir import check_out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,20 +27,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", type=Path, metavar="DIR", help="rebuild summary and figures of the sweep in DIR")
     parser.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     parser.add_argument("--overwrite", action="store_true", help="replace the sweep already in --out")
-    parser.add_argument("--n", type=int, dest="n_samples", help="override n_samples")
-    parser.add_argument("--chunk-size", type=int, help="override chunk_size (samples per compiled batch)")
-    parser.add_argument("--dtype", choices=("float32", "float64"), help="override dtype (default in configs: float32)")
-    parser.add_argument("--gains", type=Path, help="override the gains (a gains file, SPEC Section 9)")
-    parser.add_argument("--disturbance", type=Path, help="override the disturbance (a disturbance file)")
-    parser.add_argument("--seed", type=int, help="override seed")
-    parser.add_argument("--worst", type=int, default=0, metavar="K", help="re-simulate the K worst samples per variant")
+    parser.add_argument("--n", type=options.positive, dest="n_samples", help="override n_samples")
+    parser.add_argument("--chunk-size", type=options.positive, help="override chunk_size (samples per compiled batch)")
+    parser.add_argument("--T", type=options.positive_float, help="override the horizon T (s)")
+    parser.add_argument("--dt", type=options.positive_float, help="override the RK4 step dt (s)")
+    parser.add_argument("--dtype", choices=options.DTYPES, help="override dtype (default in configs: float32)")
+    parser.add_argument("--gains", type=options.existing_file, help="override the gains (a gains file, SPEC Section 9)")
+    parser.add_argument("--disturbance", type=options.existing_file, help="override the disturbance (a file)")
+    parser.add_argument("--seed", type=options.non_negative, help="override seed")
+    parser.add_argument("--worst", type=options.non_negative, default=0, metavar="K",
+                        help="re-simulate the K worst samples per variant")  # fmt: skip
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    options.add_progress(parser)
     parser.add_argument("--distributed", action="store_true", help="multi-host: call jax.distributed.initialize()")
 
 
 def _overrides(args: argparse.Namespace) -> dict:
-    keys = {"n_samples": args.n_samples, "chunk_size": args.chunk_size, "dtype": args.dtype, "seed": args.seed}
+    keys = {"n_samples": args.n_samples, "chunk_size": args.chunk_size, "dtype": args.dtype, "seed": args.seed,
+            "T": args.T, "dt": args.dt}  # fmt: skip
     out = {k: v for k, v in keys.items() if v is not None}
     if args.gains is not None:
         out["gains"] = str(args.gains.resolve())
@@ -56,8 +60,6 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--out DIR is required to run a sweep")
     if args.resume and args.overwrite:
         raise ValueError("--resume and --overwrite exclude each other")
-    if args.worst < 0:
-        raise ValueError(f"--worst {args.worst}: must be >= 0")
     if args.report is not None and (args.resume or args.overwrite or _overrides(args)):
         raise ValueError("--report takes only --worst and --no-plots")
 
@@ -71,11 +73,11 @@ def run(args: argparse.Namespace) -> int:
     # 64-bit mode before anything is read: the gains a config names are read in its dtype
     report = dict(figures=not args.no_plots, worst=args.worst)
     if args.report is not None:
-        manifest = args.report / "manifest.json"
-        if not manifest.exists():
-            raise ValueError(f"--report {str(args.report)!r}: not a sweep folder (no manifest.json)")
-        options.enable_dtype(json.loads(manifest.read_text())["config"]["dtype"])
+        from jaxquad.sweep import storage
+
+        options.enable_dtype(storage.read_manifest(args.report)["config"]["dtype"])
     else:
+        check_out(args.out, replace=True)
         overrides = _overrides(args)
         options.enable_dtype(
             overrides.get("dtype") or toml_io.load(args.config, "sweep config").get("dtype", "float32")

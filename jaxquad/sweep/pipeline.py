@@ -17,9 +17,11 @@ import jax
 import numpy as np
 import pyarrow as pa
 
+from jaxquad.io.out_dir import check_out
 from jaxquad.sweep import report, storage, summary
 from jaxquad.sweep.config import SweepConfig
 from jaxquad.sweep.runner import run_sweep
+from jaxquad.sweep.sampling import check_samples
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,9 +61,12 @@ def run(
 ) -> Result | None:
     """Run (or ``resume``) the sweep of ``config`` into ``out`` (a new temporary folder when None),
     then write its summary, its figures (``figures``) and the ``worst`` worst samples of each
-    variant re-simulated. Ctrl-C stops after the chunk in flight (``resume`` continues). Returns
+    variant re-simulated. Every sample's parameters and the folder are checked first.
+    Ctrl-C stops after the chunk in flight (``resume`` continues). Returns
     the :class:`Result`; None on the processes other than 0 of a multi-host run, which write nothing."""
+    check_samples(config)
     out = Path(tempfile.mkdtemp(prefix=f"jaxquad_{config.name}_")) if out is None else Path(out)
+    check_out(out, replace=True)
     run_sweep(config, out, resume=resume, overwrite=overwrite, progress=progress)
     if jax.process_index() != 0:
         return None

@@ -377,3 +377,38 @@ def _corner(entries: list[SampleEntry], row: np.ndarray) -> str:
     if len(set(ends)) <= 1:
         return f"every sampled value at the {ends[0] if ends else 'low'} end of its range"
     return ", ".join(f"{e.column} at the {end} end" for e, end in zip(entries, ends, strict=True)) + " of their ranges"
+
+
+CHECK_BLOCK = 4096  # samples drawn and checked at once by check_samples
+
+
+def check_samples(config: SweepConfig) -> None:
+    """Draw every sample of the sweep on the host and check its parameters (jq.check_params),
+    block by block; the first invalid sample is a ``ValueError`` naming its index and sampled
+    values. Catches what the corners of :func:`check_config` cannot: a combination of values
+    that only some draws reach."""
+    sampler = make_sampler(config, "float32")
+
+    def check(indices: np.ndarray) -> None:
+        draws = sampler.draw(indices)
+        jq.check_params(jax.tree.unflatten(sampler.treedef, sampler.leaves(draws)))
+
+    for start in range(0, config.n_samples, CHECK_BLOCK):
+        block = np.arange(start, min(start + CHECK_BLOCK, config.n_samples))
+        try:
+            check(block)
+        except ValueError:
+            while len(block) > 1:  # halve to the first invalid sample
+                low, high = block[: len(block) // 2], block[len(block) // 2 :]
+                try:
+                    check(low)
+                    block = high
+                except ValueError:
+                    block = low
+            try:
+                check(block)
+            except ValueError as error:
+                values = sampler.columns(sampler.draw(block))
+                shown = ", ".join(f"{k} = {v[0]:.6g}" if k != "scenario" else f"scenario {v[0]}"
+                                  for k, v in values.items())  # fmt: skip
+                raise ValueError(f"sample {int(block[0])} ({shown}): {error}") from None

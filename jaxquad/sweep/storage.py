@@ -7,6 +7,11 @@
 Every file is written to a temporary name in the same folder and renamed (``os.replace``),
 so a chunk file exists only when complete: a run killed at any point (Ctrl-C, ``kill -9``)
 leaves finished chunks and perhaps a temporary file, which a resumed run removes.
+
+A chunk's metadata holds the config hash and its first sample index next to its timing; a
+chunk is trusted only when it reads in full, holds the manifest's hash and exactly its planned
+samples (every variant of each). Any other file under that name (damaged, truncated, copied
+from another chunk or another sweep) is named on stderr, removed and computed again.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -33,6 +39,7 @@ RESULTS = "results.parquet"
 # what a sweep writes into DIR (removed by --overwrite)
 OWNED = (MANIFEST, CHUNKS, RESULTS, "summary.json", "summary.md", "plots", "worst")
 _META_KEY = b"jaxquad"
+_REDO = "redo the sweep with --overwrite"
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -66,10 +73,20 @@ def _chunk_path(out: Path, chunk: int) -> Path:
 
 
 def read_manifest(out: str | Path) -> dict:
+    """The manifest of the sweep in ``out``; a missing, unreadable or incomplete one is a
+    ``ValueError`` naming it."""
     path = Path(out) / MANIFEST
-    if not path.exists():
+    if not path.is_file():
         raise ValueError(f"{str(out)!r}: not a sweep folder (no {MANIFEST})")
-    return json.loads(path.read_text())
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{str(path)!r}: damaged manifest, not JSON ({error}); {_REDO}") from None
+    keys = ("format", "config_hash", "config", "chunk_size", "n_chunks", "columns")
+    missing = [k for k in keys if k not in manifest] if isinstance(manifest, dict) else list(keys)
+    if missing:
+        raise ValueError(f"{str(path)!r}: damaged manifest (no {', '.join(missing)}); {_REDO}")
+    return manifest
 
 
 def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool) -> dict:
@@ -113,9 +130,46 @@ def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resum
     return manifest
 
 
+def _chunk_problem(path: Path, chunk: int, manifest: dict) -> str | None:
+    """Why the file of ``chunk`` cannot be trusted, or None when it holds exactly that chunk of this sweep."""
+    config = manifest["config"]
+    size, n, variants = manifest["chunk_size"], config["n_samples"], len(config["variants"])
+    first, count = chunk * size, min(size, n - chunk * size)
+    if not 0 <= chunk < manifest["n_chunks"]:
+        return f"chunk {chunk} is not in the plan of {manifest['n_chunks']} chunks"
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as error:
+        return f"unreadable ({' '.join(str(error).split())})"
+    meta = json.loads((table.schema.metadata or {}).get(_META_KEY, b"{}"))
+    if meta.get("config_hash") != manifest["config_hash"]:
+        return "written by another config (its hash differs from the manifest's)"
+    if meta.get("first_sample") != first or table.num_rows != count * variants or "sample" not in table.column_names:
+        return f"does not hold samples {first}..{first + count - 1}"
+    samples = table["sample"].to_numpy()
+    if not np.array_equal(samples, np.repeat(np.arange(first, first + count), variants)):
+        return f"does not hold samples {first}..{first + count - 1}"
+    return None
+
+
 def done_chunks(out: str | Path) -> set[int]:
-    """Indices of the chunks whose files exist (complete by construction)."""
-    return {int(p.stem.removeprefix("chunk_")) for p in (Path(out) / CHUNKS).glob("chunk_*.parquet")}
+    """Indices of the finished chunks: the files that read in full and hold their planned samples
+    of this sweep. Any other chunk file is named on stderr and removed (to be computed again)."""
+    out = Path(out)
+    manifest = read_manifest(out)
+    done = set()
+    for path in sorted((out / CHUNKS).glob("chunk_*.parquet")):
+        try:
+            chunk = int(path.stem.removeprefix("chunk_"))
+            problem = _chunk_problem(path, chunk, manifest)
+        except ValueError:
+            problem = "not a chunk name"
+        if problem is None:
+            done.add(chunk)
+        else:
+            print(f"jaxquad sweep: {path}: {problem}; removed, computed again", file=sys.stderr)
+            path.unlink()
+    return done
 
 
 def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
@@ -132,7 +186,10 @@ def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
 
 
 def write_chunk(out: str | Path, chunk: int, columns: dict[str, np.ndarray], meta: dict) -> None:
-    """Write one chunk's rows atomically, with ``meta`` (timing) in the file's metadata."""
+    """Write one chunk's rows atomically, with ``meta`` (timing), the config hash and the first
+    sample index in the file's metadata."""
+    manifest = read_manifest(out)
+    meta = meta | {"config_hash": manifest["config_hash"], "first_sample": chunk * manifest["chunk_size"]}
     table = pa.table(columns).replace_schema_metadata({_META_KEY: json.dumps(meta).encode()})
     atomic_write(_chunk_path(Path(out), chunk), lambda p: pq.write_table(table, p))
 
@@ -142,7 +199,7 @@ def chunk_meta(out: str | Path) -> list[dict]:
     out = Path(out)
     metas = []
     for chunk in sorted(done_chunks(out)):
-        metadata = pq.read_schema(_chunk_path(out, chunk)).metadata or {}
+        metadata = pq.read_schema(_chunk_path(out, chunk)).metadata or {}  # read in full by done_chunks
         metas.append(json.loads(metadata.get(_META_KEY, b"{}")))
     return metas
 
@@ -157,7 +214,10 @@ def combine(out: str | Path, count: int) -> Path:
     def write(path: Path) -> None:
         writer = None
         for chunk in range(count):
-            table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
+            try:
+                table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
+            except (OSError, pa.ArrowException) as error:
+                raise ValueError(f"{str(_chunk_path(out, chunk))!r}: unreadable ({error}); resume the sweep") from None
             writer = writer or pq.ParquetWriter(path, table.schema)
             writer.write_table(table)
         writer.close()
@@ -170,7 +230,11 @@ def read_results(out: str | Path, columns: list[str] | None = None) -> pa.Table:
     path = Path(out) / RESULTS
     if not path.exists():
         raise ValueError(f"{str(out)!r}: no {RESULTS} (the sweep has not finished; resume it)")
-    return pq.read_table(path, columns=columns)
+    try:
+        return pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowException) as error:
+        message = " ".join(str(error).split())
+        raise ValueError(f"{str(path)!r}: unreadable ({message}); resume the sweep to rebuild it") from None
 
 
 def read_columns(out: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
