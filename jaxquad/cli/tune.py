@@ -9,24 +9,32 @@ from pathlib import Path
 
 from jaxquad.cli import options
 
+SMOKE = {"steps": 1, "train_samples": 2, "validation_samples": 2, "report_samples": 2}
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="tune config (TOML), e.g. tuning/robust.toml")
+    parser.add_argument("config", type=options.existing_file, help="tune config (TOML), e.g. tuning/robust.toml")
     parser.add_argument("--out", type=Path, required=True, help="output folder (checkpoints, gains, report)")
     parser.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
+    parser.add_argument("--overwrite", action="store_true", help="start again, replacing the run already in --out")
     parser.add_argument("--steps", type=options.positive, help="override the config's number of Adam steps")
     parser.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
     parser.add_argument("--report-samples", type=options.positive, help="override held-out samples per scenario")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    smoke = ", ".join(f"{k} {v}" for k, v in SMOKE.items())
+    parser.add_argument("--smoke", action="store_true", help=f"a tiny run that checks the config runs: {smoke}")
+    options.add_progress(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
     from jaxquad import tune
 
-    given = {"steps": args.steps, "report_samples": args.report_samples}
+    given = (SMOKE if args.smoke else {}) | {"steps": args.steps, "report_samples": args.report_samples}
     config = tune.load_tune_config(args.config, {k: v for k, v in given.items() if v is not None})
     options.enable_dtype(config.dtype)
-    result = tune.run(config, args.out, resume=args.resume, baselines=not args.no_baselines, progress=not args.quiet)
+    flags = dict(resume=args.resume, overwrite=args.overwrite, baselines=not args.no_baselines)
+    result = tune.run(config, args.out, **flags, progress=not args.no_progress)
     summary = result.report
     for key, results in summary["held_out"].items():
         print(f"\nheld-out {key}:")

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -14,13 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from jaxquad.io.gains_io import save_gains
+from jaxquad.io.out_dir import check_out
 from jaxquad.model.params import Gains
 from jaxquad.sweep.loading import load_config
 from jaxquad.tune import baselines as gradient_free
-from jaxquad.tune import report
+from jaxquad.tune import inputs, report
 from jaxquad.tune.config import TuneConfig
 from jaxquad.tune.problem import Problem, make_problem, reference_gains
-from jaxquad.tune.train import gradient_tune
+from jaxquad.tune.train import CHECKPOINT, gradient_tune, read_meta
 
 REPORT_KEYS = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_rmse_p95", "pos_ultimate_mean",
                "pos_ultimate_p95", "sat_fraction_mean", "diverged", "failures")  # fmt: skip
@@ -46,15 +46,43 @@ def _best_so_far(values: list[float]) -> list[float]:
     return np.minimum.accumulate(np.asarray(values, np.float64)).tolist()
 
 
+def check_resume(config: TuneConfig, out: Path, resume: bool, overwrite: bool) -> tuple[str, dict[str, str]]:
+    """Before any compute: ``out`` can take the run, and a checkpoint there is continued only
+    with ``resume`` and only when every input is as it was (else ``ValueError`` naming the
+    file that changed); ``overwrite`` removes it. Returns the run's hash and input digests."""
+    path = out / CHECKPOINT
+    if path.is_file() and not (resume or overwrite):
+        raise ValueError(f"{str(path)} exists: pass --resume to continue it or --overwrite to start again")
+    check_out(out, replace=resume or overwrite)
+    now = inputs.digests(config)
+    config_hash = inputs.run_hash(now)
+    if path.exists() and overwrite:
+        path.unlink()
+    elif path.exists():
+        meta = read_meta(path)
+        if meta.get("config_hash") != config_hash:
+            why = inputs.changed(meta.get("inputs", {}), now, config)
+            raise ValueError(f"--resume {str(out)!r}: {why} since the checkpoint; resume with the same inputs, "
+                             "or pass --overwrite")  # fmt: skip
+    return config_hash, now
+
+
 def run(
-    config: TuneConfig, out: str | Path, *, resume: bool = False, baselines: bool = True, progress: bool = True
+    config: TuneConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    baselines: bool = True,
+    progress: bool = True,
 ) -> Result:
-    """Tune ``config`` into ``out``: checkpoints (``resume`` continues them exactly), tuned_gains.toml
-    (and random_search_gains.toml, cma_es_gains.toml with ``baselines``), report.json and figures."""
+    """Tune ``config`` into ``out``: checkpoints (``resume`` continues them exactly, ``overwrite``
+    starts again), tuned_gains.toml (and random_search_gains.toml, cma_es_gains.toml with
+    ``baselines``), report.json and figures. Every input is checked before any compute."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    config_hash = hashlib.sha256(config.model_dump_json().encode()).hexdigest()
+    config_hash, digests = check_resume(config, out, resume, overwrite)
     problem = make_problem(config)
+    out.mkdir(parents=True, exist_ok=True)
     train_sweep = load_config(config.resolve(config.train))
     validation_sweep = load_config(config.resolve(config.validation))
 
@@ -65,7 +93,7 @@ def run(
         ]
 
     start = time.perf_counter()
-    raw, final, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress)
+    raw, final, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress, digests)
     tuned = problem.space.gains(raw, problem.base)
     command = f"jaxquad tune {config.name} ({config.train}, {config.steps} steps)"
     save_gains(tuned, out / "tuned_gains.toml", header=f"gradient-tuned gains: {command}")

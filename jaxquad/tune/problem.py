@@ -22,7 +22,7 @@ from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig
 from jaxquad.tune.objective import Weights, aggregate, batch_metrics, objective, sample_cost
-from jaxquad.tune.space import Range, Space, check_range, default_range
+from jaxquad.tune.space import Range, Space, check_range, check_start, default_range
 
 Raw = dict[str, jax.Array]
 
@@ -80,6 +80,7 @@ def make_space(config: TuneConfig, base: Gains) -> Space:
         hi = default.hi if spec.max is None else tuple(np.atleast_1d(spec.max).tolist())
         r = Range(path, lo, hi)
         check_range(r, base)
+        check_start(r, base)
         ranges.append(r)
     return Space(tuple(ranges))
 

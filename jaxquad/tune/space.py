@@ -94,3 +94,16 @@ def check_range(r: Range, base: Gains) -> None:
         raise ValueError(f"{r.path}.min = {list(r.lo)}: must be > {THRESHOLDS[r.path]} ({SPECS[r.path].why})")
     if np.any(hi <= lo):
         raise ValueError(f"{r.path}: max = {list(r.hi)} must be > min = {list(r.lo)}")
+
+
+def check_start(r: Range, base: Gains) -> None:
+    """Raise ``ValueError`` unless the start gain lies in its range (else tuning would silently
+    begin from the nearest end)."""
+    g0 = np.asarray(get_path(base, r.path), np.float64)
+    lo, hi = broadcast_end(r.lo, g0.shape), broadcast_end(r.hi, g0.shape)
+    if np.any(g0 < lo * (1 - 1e-6)) or np.any(g0 > hi * (1 + 1e-6)):  # float32 gains: rounding allowed
+        shown = g0.tolist()
+        raise ValueError(
+            f"tune {r.path}: the start value {shown} lies outside its range [min, max] = [{list(r.lo)}, {list(r.hi)}]; "
+            "widen the range or start from other gains"
+        )

@@ -16,6 +16,7 @@ import json
 import math
 import os
 import time
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -114,32 +115,54 @@ def tuner(opt: optax.GradientTransformation, backtrack: float = 0.0, tolerance: 
     return Tuner(init, update)
 
 
-def save_checkpoint(out: Path, state: TuneState, history: list[dict], config_hash: str) -> None:
-    """Write the tuner's whole state, the history and the best gains so far atomically (temporary
-    file, then rename)."""
+def save_checkpoint(
+    out: Path, state: TuneState, history: list[dict], config_hash: str, inputs: dict[str, str] | None = None
+) -> None:
+    """Write the tuner's whole state, the history, the best gains so far and the digests of the
+    run's ``inputs`` (by role, :mod:`jaxquad.tune.inputs`) atomically (temporary file, then rename)."""
     arrays = {f"raw/{k}": np.asarray(v) for k, v in state.raw.items()}
     arrays |= {f"best/{k}": np.asarray(v) for k, v in state.best.items()}
     arrays |= {f"best_step/{k}": np.asarray(v) for k, v in state.best_step.items()}
     arrays |= {f"opt/{i}": np.asarray(x) for i, x in enumerate(jax.tree.leaves(state.opt_state))}
-    meta = json.dumps({"step": state.step, "scale": state.scale, "history": history, "config_hash": config_hash})
+    meta = json.dumps({"step": state.step, "scale": state.scale, "history": history, "config_hash": config_hash,
+                       "inputs": inputs or {}})  # fmt: skip
     tmp = out / (CHECKPOINT + ".tmp.npz")
     np.savez(tmp, meta=np.asarray(meta), **arrays)
     os.replace(tmp, out / CHECKPOINT)
 
 
-def load_checkpoint(out: Path, like: TuneState, config_hash: str) -> tuple[TuneState, list[dict]]:
+def read_meta(path: Path) -> dict:
+    """The metadata of a checkpoint (step, history, config_hash, inputs); a damaged file is a
+    ``ValueError`` naming it."""
+    try:
+        with np.load(path) as data:
+            return json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{str(path)!r}: damaged checkpoint ({error}); pass --overwrite to start again") from None
+
+
+def load_checkpoint(
+    out: Path, like: TuneState, config_hash: str, explain: Callable[[dict], str] | None = None
+) -> tuple[TuneState, list[dict]]:
     """The state and history saved by :func:`save_checkpoint` (``like`` gives dtypes and
-    structure); refuses a checkpoint of another config."""
-    with np.load(out / CHECKPOINT) as data:
-        meta = json.loads(str(data["meta"]))
-        if meta["config_hash"] != config_hash:
-            raise ValueError(f"{out / CHECKPOINT}: written by a different tune config; use another --out")
-        arrays = {
-            name: {k: jnp.asarray(data[f"{name}/{k}"], v.dtype) for k, v in like.raw.items()}
-            for name in ("raw", "best", "best_step")
-        }
-        leaves, treedef = jax.tree.flatten(like.opt_state)
-        opt_state = jax.tree.unflatten(treedef, [jnp.asarray(data[f"opt/{i}"], x.dtype) for i, x in enumerate(leaves)])
+    structure); refuses a checkpoint of other inputs (``explain(meta)`` says which changed) and a
+    damaged one."""
+    path = out / CHECKPOINT
+    meta = read_meta(path)
+    if meta.get("config_hash") != config_hash:
+        why = explain(meta) if explain is not None else "written by a different tune config"
+        raise ValueError(f"{str(path)!r}: {why} since it was written; resume with the same inputs, or --overwrite")
+    try:
+        with np.load(path) as data:
+            arrays = {
+                name: {k: jnp.asarray(data[f"{name}/{k}"], v.dtype) for k, v in like.raw.items()}
+                for name in ("raw", "best", "best_step")
+            }
+            leaves, treedef = jax.tree.flatten(like.opt_state)
+            opt = [jnp.asarray(data[f"opt/{i}"], x.dtype) for i, x in enumerate(leaves)]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{str(path)!r}: damaged checkpoint ({error}); pass --overwrite to start again") from None
+    opt_state = jax.tree.unflatten(treedef, opt)
     history = meta["history"]
     state = TuneState(meta["step"], arrays["raw"], opt_state, arrays["best"], _lowest(history), arrays["best_step"],
                       meta["scale"])  # fmt: skip
@@ -154,12 +177,15 @@ def gradient_tune(
     resume: bool = False,
     validate: Callable[[Raw], float] | None = None,
     progress: bool = True,
+    inputs: dict[str, str] | None = None,
+    explain: Callable[[dict], str] | None = None,
 ) -> tuple[Raw, float, list[dict]]:
     """Run ``config.steps`` steps of the :func:`tuner` of :func:`optimizer` (jitted) on the
     pathwise gradient; returns the raw gains of the lowest training objective seen (the
     objective of a chaotic closed loop is not monotone along the iterates), its value and the
     per-step history (objective, gradient norm, skipped, rollouts, wall time, validation
-    success rate)."""
+    success rate). ``inputs`` (digests by role) go into every checkpoint; ``explain(meta)`` says
+    what changed when a checkpoint's hash differs."""
     opt = optimizer(config)
     steps = tuner(optax.GradientTransformation(opt.init, jax.jit(opt.update)), config.backtrack,
                   config.backtrack_tolerance)  # fmt: skip
@@ -167,7 +193,7 @@ def gradient_tune(
     if (out / CHECKPOINT).exists():
         if not resume:
             raise ValueError(f"{out / CHECKPOINT} exists: pass --resume to continue it, or choose another --out")
-        state, history = load_checkpoint(out, state, config_hash)
+        state, history = load_checkpoint(out, state, config_hash, explain)
     n = problem.n_samples
     bar = tqdm(range(state.step, config.steps), initial=state.step, total=config.steps, desc="gradient",
                disable=not progress)  # fmt: skip
@@ -191,7 +217,7 @@ def gradient_tune(
         history.append(row)
         bar.set_postfix(objective=f"{value:.4g}", grad=f"{grad_norm:.3g}", success=f"{row['train_success']:.2f}")
         if (step + 1) % config.checkpoint_every == 0 or step + 1 == config.steps:
-            save_checkpoint(out, state, history, config_hash)
+            save_checkpoint(out, state, history, config_hash, inputs)
     final = float(problem.values({k: v[None] for k, v in state.raw.items()}, problem.params)[0])
     if np.isfinite(final) and final < state.best_value:
         return state.raw, final, history
