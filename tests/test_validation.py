@@ -141,9 +141,9 @@ def test_unreadable_gains_files(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["simulate", "--scenario", "C"], "scenario = 'C'"),
-        (["simulate", "--scenario", "A", "--preset", "fast"], "preset = 'fast'"),
-        (["simulate", "--scenario", "A", "--dt", "0"], "dt = 0.0"),
+        (["simulate", "--scenario", "C"], "--scenario: invalid choice: 'C'"),
+        (["simulate", "--scenario", "A", "--preset", "fast"], "--preset: invalid choice: 'fast'"),
+        (["simulate", "--scenario", "A", "--dt", "0"], "--dt: must be a finite number > 0, got 0"),
         (["simulate", "--scenario", "A", "--T", "1.0005"], "whole number of steps"),
         (["simulate", "--scenario", "A", "--set", "plant.m=-1"], "plant.m = -1.0"),
         (["simulate", "--scenario", "A", "--set", "plant.J=[0.02,nan,0.04]"], "plant.J ="),

@@ -1,0 +1,28 @@
+"""Ctrl-C ends a command with exit code 130 and one line on stderr once its handler is in
+place (right after the package is imported), while tracing and while XLA compiles, where a
+KeyboardInterrupt used to end in a segfault (exit code 139) or be swallowed by JAX's
+garbage-collection hook. Subprocesses, since a signal is what is tested."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+
+@pytest.mark.parametrize("after_s", [4.0, 8.0])
+def test_ctrl_c_exits_130_with_one_line(tmp_path, after_s):
+    """SIGINT after 4 s and 8 s (building, tracing or compiling the 0.2 s horizon)."""
+    env = dict(os.environ, JAXQUAD_LOG_DIR=str(tmp_path / "logs"))
+    command = [sys.executable, "-m", "jaxquad", "simulate", "--scenario", "B", "--T", "0.2", "--out", "run"]
+    run = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(after_s)
+    if run.poll() is not None:
+        pytest.skip("the run ended before the signal")
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    assert err.count("\n") == 1 and err.startswith("jaxquad simulate: interrupted"), err
+    assert not (tmp_path / "run" / "metrics.json").exists()
