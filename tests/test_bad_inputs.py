@@ -504,3 +504,19 @@ def test_an_unexpected_error_is_one_line_and_a_log_file(work, capsys, monkeypatc
     assert err.count("\n") == 1 and "something inside broke" in err and "Traceback" not in err
     logs = list((work / "logs").glob("error-*.log"))
     assert len(logs) == 1 and "Traceback" in logs[0].read_text() and str(logs[0]) in err
+
+
+def test_every_sample_is_checked_on_the_host_naming_the_first_invalid_one():
+    """check_samples draws every sample (numpy) and names the first whose parameters are
+    invalid with its sampled values; the config is validated without the corner check, which
+    would refuse it first."""
+    from jaxquad.sweep.config import SweepConfig
+    from jaxquad.sweep.sampling import check_samples, make_sampler
+
+    entry = {"path": "limits.thrust_min", "name": "thrust_min", "dist": "uniform", "low": 1.0, "high": 40.0}
+    config = SweepConfig.model_validate({"n_samples": 50, "T": 0.05, "sample": [entry]})
+    drawn = make_sampler(config, "float32").columns(make_sampler(config, "float32").draw(np.arange(50)))["thrust_min"]
+    first = int(np.flatnonzero(drawn >= 30.0)[0])
+    with pytest.raises(ValueError, match=rf"^sample {first} \(scenario A, thrust_min = {drawn[first]:.6g}\): "):
+        check_samples(config)
+    check_samples(config.model_copy(update={"n_samples": first}))  # the samples before it pass

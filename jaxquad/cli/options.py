@@ -26,10 +26,19 @@ def add_run_options(parser: argparse.ArgumentParser, dtype: str = "float64") -> 
     add_overrides(parser, "override a parameter, e.g. plant.m=2.4 or limits.tau_max=[5,5,5] (repeatable)")
 
 
-def add_horizon(parser: argparse.ArgumentParser) -> None:
-    """--T and --dt (positive, finite)."""
-    parser.add_argument("--T", type=positive_float, default=20.0, help="horizon in s (default 20)")
-    parser.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step in s (default 1e-3)")
+SMOKE_T = 0.05  # s: the horizon of --smoke
+WINDOW_RULE = "a T shorter than thresholds.ultimate_window (preset 5 s) makes the whole run that window"
+
+
+def add_horizon(parser: argparse.ArgumentParser, default: float | None = 20.0) -> None:
+    """--T and --dt (positive, finite) and --smoke (T = SMOKE_T); ``default`` None: the config's."""
+    given = default is not None
+    shown = (f"default {default:g}", "default 1e-3") if given else ("default from the config",) * 2
+    parser.add_argument("--T", type=positive_float, default=default, help=f"horizon in s ({shown[0]}); {WINDOW_RULE}")
+    parser.add_argument("--dt", type=positive_float, default=1e-3 if given else None,
+                        help=f"RK4 step in s ({shown[1]})")  # fmt: skip
+    parser.add_argument("--smoke", dest="T", action="store_const", const=SMOKE_T,
+                        help=f"a tiny run that checks inputs and pipeline: T = {SMOKE_T} s")  # fmt: skip
 
 
 def add_progress(parser: argparse.ArgumentParser) -> None:

@@ -1,6 +1,6 @@
 """``jaxquad sweep``: run a Monte Carlo sweep from a config, or rebuild its report.
 
-    jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C] [--T T] [--dt DT]
+    jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C] [--T T | --smoke] [--dt DT]
                   [--dtype float32|float64] [--gains FILE] [--disturbance FILE] [--seed S] [--worst K] [--no-plots]
     jaxquad sweep --report DIR [--worst K]
 
@@ -29,8 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace the sweep already in --out")
     parser.add_argument("--n", type=options.positive, dest="n_samples", help="override n_samples")
     parser.add_argument("--chunk-size", type=options.positive, help="override chunk_size (samples per compiled batch)")
-    parser.add_argument("--T", type=options.positive_float, help="override the horizon T (s)")
-    parser.add_argument("--dt", type=options.positive_float, help="override the RK4 step dt (s)")
+    options.add_horizon(parser, default=None)
     parser.add_argument("--dtype", choices=options.DTYPES, help="override dtype (default in configs: float32)")
     parser.add_argument("--gains", type=options.existing_file, help="override the gains (a gains file, SPEC Section 9)")
     parser.add_argument("--disturbance", type=options.existing_file, help="override the disturbance (a file)")
