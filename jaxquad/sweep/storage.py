@@ -195,11 +195,11 @@ def write_chunk(out: str | Path, chunk: int, columns: dict[str, np.ndarray], met
 
 
 def chunk_meta(out: str | Path) -> list[dict]:
-    """The metadata of every finished chunk, in chunk order."""
+    """The metadata of every chunk file, in chunk order (only the footers are read)."""
     out = Path(out)
     metas = []
-    for chunk in sorted(done_chunks(out)):
-        metadata = pq.read_schema(_chunk_path(out, chunk)).metadata or {}  # read in full by done_chunks
+    for path in sorted((out / CHUNKS).glob("chunk_*.parquet")):  # verified when the run began (done_chunks)
+        metadata = pq.read_schema(path).metadata or {}
         metas.append(json.loads(metadata.get(_META_KEY, b"{}")))
     return metas
 
