@@ -194,6 +194,8 @@ SWEEP_CONFIG_CASES = [
     (SWEEP.replace('name = "tiny"', 'name = "tiny"\ngains = "bad.toml"'), "bad.toml"),
     (SWEEP.replace('name = "tiny"', 'name = "tiny"\ndisturbance = "missing.toml"'), "missing.toml"),
     ("n_samples = [", "sweep.toml"),
+    ("\x00\xff\xfe binary", "sweep.toml"),
+    (SWEEP.replace('name = "tiny"', 'name = "tiny"\ngains = "folder"'), "folder"),
 ]
 
 
@@ -208,6 +210,8 @@ def test_sweep_refuses_a_bad_config(work, capsys, text, named):
         (["--n", "0"], "--n"),
         (["--n", "abc"], "--n"),
         (["--chunk-size", "0"], "--chunk-size"),
+        (["--n", "100000000", "--chunk-size", "100000000"], "chunk_size = 100000000"),
+        (["--smoke", "--dt", "0.003"], "T = 0.05"),
         (["--seed", "-1"], "--seed"),
         (["--T", "1e7"], "T = 10000000.0"),
         (["--T", "0"], "--T"),

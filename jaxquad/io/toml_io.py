@@ -21,6 +21,12 @@ def load(path: str | Path, what: str) -> dict:
         return tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise ValueError(f"{what} {str(path)!r}: no such file") from None
+    except IsADirectoryError:
+        raise ValueError(f"{what} {str(path)!r}: is a folder, not a file") from None
+    except OSError as error:
+        raise ValueError(f"{what} {str(path)!r}: cannot be read ({error.strerror})") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {str(path)!r}: not a text file (not UTF-8)") from None
     except tomllib.TOMLDecodeError as error:
         raise ValueError(f"{what} {str(path)!r}: not valid TOML ({error})") from None
 

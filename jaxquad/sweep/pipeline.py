@@ -17,7 +17,10 @@ import jax
 import numpy as np
 import pyarrow as pa
 
+import jaxquad as jq
+from jaxquad import runs
 from jaxquad.io.out_dir import check_out
+from jaxquad.model import closed_loop
 from jaxquad.sweep import report, storage, summary
 from jaxquad.sweep.config import SweepConfig
 from jaxquad.sweep.runner import run_sweep
@@ -49,6 +52,26 @@ class Result:
         return storage.read_columns(self.out, names)
 
 
+# bytes a run of a chunk holds per state value: the state, RK4's four stages, the outputs, the
+# metrics accumulator and XLA's temporaries (an upper estimate)
+_RUN_BYTES_FACTOR = 64
+
+
+def check_chunk_memory(config: SweepConfig) -> None:
+    """Raise ``ValueError`` when one chunk (chunk_size x variants runs on each device) would not
+    fit in ``runs.MEMORY_SHARE`` of the machine's memory (an estimate)."""
+    params = jq.make(config.preset, dtype="float32")
+    values = sum(int(np.size(x)) for x in jax.tree.leaves(closed_loop.init(params)))
+    runs_per_chunk = storage.chunk_size(config) * len(config.variants)
+    need = runs_per_chunk * values * np.dtype(config.dtype).itemsize * _RUN_BYTES_FACTOR
+    have = runs.machine_memory()
+    if need > runs.MEMORY_SHARE * have:
+        raise ValueError(
+            f"chunk_size = {config.chunk_size}: {runs_per_chunk} runs per chunk need about {need / 2**30:.3g} GiB, "
+            f"more than {runs.MEMORY_SHARE:.0%} of this machine's {have / 2**30:.3g} GiB; lower chunk_size"
+        )
+
+
 def run(
     config: SweepConfig,
     out: str | Path | None = None,
@@ -64,6 +87,7 @@ def run(
     variant re-simulated. Every sample's parameters and the folder are checked first.
     Ctrl-C stops after the chunk in flight (``resume`` continues). Returns
     the :class:`Result`; None on the processes other than 0 of a multi-host run, which write nothing."""
+    check_chunk_memory(config)
     check_samples(config)
     out = Path(tempfile.mkdtemp(prefix=f"jaxquad_{config.name}_")) if out is None else Path(out)
     check_out(out, replace=True)

@@ -382,19 +382,20 @@ def _corner(entries: list[SampleEntry], row: np.ndarray) -> str:
 CHECK_BLOCK = 4096  # samples drawn and checked at once by check_samples
 
 
-def check_samples(config: SweepConfig) -> None:
-    """Draw every sample of the sweep on the host and check its parameters (jq.check_params),
-    block by block; the first invalid sample is a ``ValueError`` naming its index and sampled
-    values. Catches what the corners of :func:`check_config` cannot: a combination of values
-    that only some draws reach."""
+def check_samples(config: SweepConfig, count: int | None = None) -> None:
+    """Draw every sample of the sweep (the first ``count`` when given) on the host and check its
+    parameters (jq.check_params), block by block; the first invalid sample is a ``ValueError``
+    naming its index and sampled values. Catches what the corners of :func:`check_config`
+    cannot: a combination of values that only some draws reach."""
     sampler = make_sampler(config, "float32")
+    count = config.n_samples if count is None else count
 
     def check(indices: np.ndarray) -> None:
         draws = sampler.draw(indices)
         jq.check_params(jax.tree.unflatten(sampler.treedef, sampler.leaves(draws)))
 
-    for start in range(0, config.n_samples, CHECK_BLOCK):
-        block = np.arange(start, min(start + CHECK_BLOCK, config.n_samples))
+    for start in range(0, count, CHECK_BLOCK):
+        block = np.arange(start, min(start + CHECK_BLOCK, count))
         try:
             check(block)
         except ValueError:

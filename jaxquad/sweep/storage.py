@@ -86,6 +86,8 @@ def read_manifest(out: str | Path) -> dict:
     missing = [k for k in keys if k not in manifest] if isinstance(manifest, dict) else list(keys)
     if missing:
         raise ValueError(f"{str(path)!r}: damaged manifest (no {', '.join(missing)}); {_REDO}")
+    if manifest["format"] != FORMAT:
+        raise ValueError(f"{str(path)!r}: format {manifest['format']!r}, this jaxquad reads {FORMAT!r}; {_REDO}")
     return manifest
 
 

@@ -16,6 +16,7 @@ from jaxquad.io.gains_io import save_gains
 from jaxquad.io.out_dir import check_out
 from jaxquad.model.params import Gains
 from jaxquad.sweep.loading import load_config
+from jaxquad.sweep.sampling import check_samples
 from jaxquad.tune import baselines as gradient_free
 from jaxquad.tune import inputs, report
 from jaxquad.tune.config import TuneConfig
@@ -67,6 +68,23 @@ def check_resume(config: TuneConfig, out: Path, resume: bool, overwrite: bool) -
     return config_hash, now
 
 
+def check_drawn(config: TuneConfig) -> None:
+    """Every sample the run will fly, checked on the host: the training and validation batches
+    and the held-out sets of the report (``ValueError`` naming the sweep and the sample)."""
+    drawn = {
+        f"train sweep {config.train!r}": (load_config(config.resolve(config.train)), config.train_samples),
+        f"validation sweep {config.validation!r}": (
+            load_config(config.resolve(config.validation)), config.validation_samples),
+    }  # fmt: skip
+    for (label, scenario), sweep in report.held_out_sets(config).items():
+        drawn[f"held-out {label}, scenario {scenario}"] = (sweep, config.report_samples)
+    for where, (sweep, count) in drawn.items():
+        try:
+            check_samples(sweep, count)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+
+
 def run(
     config: TuneConfig,
     out: str | Path,
@@ -81,6 +99,7 @@ def run(
     ``baselines``), report.json and figures. Every input is checked before any compute."""
     out = Path(out)
     config_hash, digests = check_resume(config, out, resume, overwrite)
+    check_drawn(config)
     problem = make_problem(config)
     out.mkdir(parents=True, exist_ok=True)
     train_sweep = load_config(config.resolve(config.train))
