@@ -16,7 +16,10 @@ import pytest
 def test_ctrl_c_exits_130_with_one_line(tmp_path, after_s):
     """SIGINT after 4 s and 8 s (building, tracing or compiling the 0.2 s horizon)."""
     env = dict(os.environ, JAXQUAD_LOG_DIR=str(tmp_path / "logs"))
-    command = [sys.executable, "-m", "jaxquad", "simulate", "--scenario", "B", "--T", "0.2", "--out", "run"]
+    # SIGINT restored first: a shell starts background jobs with it ignored, which jaxquad respects
+    restore = "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    restore += "sys.argv = ['jaxquad', *sys.argv[1:]]; runpy.run_module('jaxquad', run_name='__main__')"
+    command = [sys.executable, "-c", restore, "simulate", "--scenario", "B", "--T", "0.2", "--out", "run"]
     run = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(after_s)
     if run.poll() is not None:

@@ -34,7 +34,10 @@ def message(command: str) -> str:
 
 def install(command: str) -> None:
     """Make Ctrl-C end the process at once with one line and exit code 130 (main thread only,
-    once per process)."""
+    once per process); a process started with SIGINT ignored (a shell's background job) keeps
+    ignoring it."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        return
     read_end, write_end = os.pipe()
     os.set_blocking(write_end, False)
 
