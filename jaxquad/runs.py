@@ -64,7 +64,7 @@ def check_memory(params: Params, horizon: Horizon, save_every: int) -> None:
     """Raise ``ValueError`` when the trajectory kept (every ``save_every``-th of the N + 1
     points) would not fit in ``MEMORY_SHARE`` of the machine's memory (an estimate)."""
     n = check_horizon(horizon.T, horizon.dt, save_every)
-    values = sum(int(np.size(x)) for x in jax.tree.leaves(closed_loop.init(params)))
+    values = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(jax.eval_shape(closed_loop.init, params)))
     itemsize = np.dtype(jax.tree.leaves(params)[0].dtype).itemsize
     need = (n // save_every + 1) * values * itemsize * _BYTES_FACTOR
     have = machine_memory()

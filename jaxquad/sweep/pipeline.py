@@ -60,8 +60,8 @@ _RUN_BYTES_FACTOR = 64
 def check_chunk_memory(config: SweepConfig) -> None:
     """Raise ``ValueError`` when one chunk (chunk_size x variants runs on each device) would not
     fit in ``runs.MEMORY_SHARE`` of the machine's memory (an estimate)."""
-    params = jq.make(config.preset, dtype="float32")
-    values = sum(int(np.size(x)) for x in jax.tree.leaves(closed_loop.init(params)))
+    params = jax.eval_shape(lambda: jq.make(config.preset, dtype="float32"))
+    values = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(jax.eval_shape(closed_loop.init, params)))
     runs_per_chunk = storage.chunk_size(config) * len(config.variants)
     need = runs_per_chunk * values * np.dtype(config.dtype).itemsize * _RUN_BYTES_FACTOR
     have = runs.machine_memory()

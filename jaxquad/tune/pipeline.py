@@ -99,8 +99,8 @@ def run(
     ``baselines``), report.json and figures. Every input is checked before any compute."""
     out = Path(out)
     config_hash, digests = check_resume(config, out, resume, overwrite)
+    problem = make_problem(config)  # checks the ranges; compiles nothing yet
     check_drawn(config)
-    problem = make_problem(config)
     out.mkdir(parents=True, exist_ok=True)
     train_sweep = load_config(config.resolve(config.train))
     validation_sweep = load_config(config.resolve(config.validation))

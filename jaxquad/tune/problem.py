@@ -88,10 +88,10 @@ def make_space(config: TuneConfig, base: Gains) -> Space:
 def make_problem(config: TuneConfig) -> Problem:
     """Build the training problem of a config (samples 0..train_samples-1 of ``train``)."""
     sweep = load_config(config.resolve(config.train))
+    base = base_gains(config, sweep)
+    space = make_space(config, base)  # the ranges checked before anything is drawn
     sampler = make_sampler(sweep, config.dtype)
     params, in_axes = sampler.params(sampler.draw(np.arange(config.train_samples)))
-    base = base_gains(config, sweep)
-    space = make_space(config, base)
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
     horizon = sweep.horizon
     offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
