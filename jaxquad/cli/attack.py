@@ -14,28 +14,30 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from jaxquad import configs
 from jaxquad.cli import options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("config", type=Path, help="attack config (TOML) or a shipped name (jaxquad list), e.g. default")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--scenario", default="A", help="reference of scenario A (default) or B")
-    parser.add_argument("--preset", default="default", help="default (the spec's flying preset) or paper")
     parser.add_argument(
-        "--gains", type=Path, help="tuned gains: gains file (docs/model.md §9) or shipped name, attacked after Table 2"
+        "config", type=options.shipped("attacks"), help="attack config (TOML) or shipped name, e.g. default"
     )
-    parser.add_argument("--T", type=float, default=20.0, help="horizon in s (default 20)")
-    parser.add_argument("--dt", type=float, default=1e-3, help="RK4 step in s (default 1e-3)")
-    parser.add_argument("--dtype", default="float64", choices=("float32", "float64"), help="default float64")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier attack in --out")
+    parser.add_argument("--scenario", default="A", choices=("A", "B"), help="reference of scenario A (default) or B")
+    parser.add_argument("--preset", default="default", choices=("default", "paper"),
+                        help="default (the spec's flying preset) or paper")  # fmt: skip
+    parser.add_argument("--gains", type=options.shipped("gains"),
+                        help="tuned gains (docs/model.md §9) or shipped name, attacked after Table 2")  # fmt: skip
+    options.add_horizon(parser)
+    parser.add_argument("--dtype", default="float64", choices=options.DTYPES, help="default float64")
     parser.add_argument(
         "--restarts", type=options.positive, help="restarts of the ascent (batch size); default from config"
     )
     parser.add_argument("--steps", type=options.positive, help="gradient evaluations per restart; default from config")
-    parser.add_argument("--seed", type=int, help="random seed; default from config")
-    parser.add_argument("--save-every", type=int, default=10, help="keep every n-th step in the replay's trajectory")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--seed", type=options.non_negative, help="random seed; default from config")
+    parser.add_argument("--save-every", type=options.positive, default=10,
+                        help="keep every n-th step in the replay's trajectory (default 10)")  # fmt: skip
+    options.add_progress(parser)
     options.add_overrides(parser, "override a parameter of the attacked closed loop, e.g. plant.m=2.4 (repeatable)")
 
 
@@ -46,11 +48,11 @@ def run(args: argparse.Namespace) -> int:
     from jaxquad.attack import report
 
     record = attack.run(
-        configs.resolve("attacks", args.config),
+        args.config,
         args.out,
         scenario=args.scenario,
         preset=args.preset,
-        gains=None if args.gains is None else configs.resolve("gains", args.gains),
+        gains=args.gains,
         horizon=jq.Horizon(args.T, args.dt),
         dtype=args.dtype,
         restarts=args.restarts,
@@ -59,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         save_every=args.save_every,
         overrides=options.overrides(args.overrides),
         progress=not args.no_progress,
+        overwrite=args.overwrite,
     )
     print(report.table(record), end="")
     ran = runtime.describe()

@@ -125,10 +125,12 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-def _remaining(out: Path, count: int) -> list[int]:
-    """Chunks still to do, as process 0 sees them (broadcast to every process)."""
-    mask = np.ones(count, bool)
-    mask[sorted(c for c in storage.done_chunks(out) if c < count)] = False
+def _remaining(out: Path, planned: list[np.ndarray]) -> list[int]:
+    """Chunks still to do, as process 0 finds them (each finished chunk checked against the plan,
+    a damaged or foreign one removed), broadcast to every process."""
+    mask = np.ones(len(planned), bool)
+    if jax.process_index() == 0:
+        mask[sorted(storage.done_chunks(out, planned))] = False
     if jax.process_count() > 1:
         mask = np.asarray(multihost_utils.broadcast_one_to_all(mask))
     return [int(c) for c in np.flatnonzero(mask)]
@@ -174,7 +176,7 @@ def run_sweep(
     if jax.process_index() == 0:
         storage.prepare(out, config, sampler.describe(), resume, overwrite, count)
     _barrier("jaxquad-sweep-prepared")
-    todo = _remaining(out, count)
+    todo = _remaining(out, planned)
     mine = todo[jax.process_index() :: jax.process_count()]
     size, steps, runs_per_sample = storage.chunk_size(config), config.horizon.n_steps, len(config.variants)
     devices = jax.local_devices()

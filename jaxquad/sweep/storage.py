@@ -8,6 +8,11 @@
 Every file is written to a temporary name in the same folder and renamed (``os.replace``),
 so a chunk file exists only when complete: a run killed at any point (Ctrl-C, ``kill -9``)
 leaves finished chunks and perhaps a temporary file, which a resumed run removes.
+
+A chunk's metadata holds the config hash and its first sample index next to its timing; a
+chunk is trusted only when it reads in full, holds the manifest's hash and exactly its planned
+samples (every variant of each). Any other file under that name (damaged, truncated, copied
+from another chunk or another sweep) is named on stderr, removed and computed again.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,6 +42,7 @@ RESULTS = "results.parquet"
 # what a sweep writes into DIR (removed by --overwrite)
 OWNED = (MANIFEST, CHUNKS, RESULTS, "summary.json", "summary.md", "plots", "worst")
 _META_KEY = b"jaxquad"
+_REDO = "redo the sweep with --overwrite"
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -60,10 +67,22 @@ def _chunk_path(out: Path, chunk: int) -> Path:
 
 
 def read_manifest(out: str | Path) -> dict:
+    """The manifest of the sweep in ``out``; a missing, unreadable or incomplete one is a
+    ``ValueError`` naming it."""
     path = Path(out) / MANIFEST
-    if not path.exists():
+    if not path.is_file():
         raise ValueError(f"{str(out)!r}: not a sweep folder (no {MANIFEST})")
-    return json.loads(path.read_text())
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{str(path)!r}: damaged manifest, not JSON ({error}); {_REDO}") from None
+    keys = ("format", "config_hash", "config", "chunk_size", "n_chunks", "columns")
+    missing = [k for k in keys if k not in manifest] if isinstance(manifest, dict) else list(keys)
+    if missing:
+        raise ValueError(f"{str(path)!r}: damaged manifest (no {', '.join(missing)}); {_REDO}")
+    if manifest["format"] != FORMAT:
+        raise ValueError(f"{str(path)!r}: format {manifest['format']!r}, this jaxquad reads {FORMAT!r}; {_REDO}")
+    return manifest
 
 
 def prepare(
@@ -109,9 +128,55 @@ def prepare(
     return manifest
 
 
-def done_chunks(out: str | Path) -> set[int]:
-    """Indices of the chunks whose files exist (complete by construction)."""
-    return {int(p.stem.removeprefix("chunk_")) for p in (Path(out) / CHUNKS).glob("chunk_*.parquet")}
+def _chunk_problem(path: Path, chunk: int, manifest: dict, indices: np.ndarray | None) -> str | None:
+    """Why the file of ``chunk`` cannot be trusted, or None when it holds that chunk of this sweep
+    (its planned sample ``indices``, when given, each once per variant)."""
+    variants = len(manifest["config"]["variants"])
+    if not 0 <= chunk < manifest["n_chunks"]:
+        return f"chunk {chunk} is not in the plan of {manifest['n_chunks']} chunks"
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as error:
+        return f"unreadable ({' '.join(str(error).split())})"
+    meta = json.loads((table.schema.metadata or {}).get(_META_KEY, b"{}"))
+    if meta.get("config_hash") != manifest["config_hash"]:
+        return "written by another config (its hash differs from the manifest's)"
+    if "sample" not in table.column_names or table.num_rows % variants:
+        return "does not hold whole samples of this sweep"
+    if indices is not None and not np.array_equal(table["sample"].to_numpy(), np.repeat(indices, variants)):
+        return f"does not hold its planned samples {_span(indices)}"
+    return None
+
+
+def _span(indices: np.ndarray) -> str:
+    return (
+        f"{indices[0]}..{indices[-1]}"
+        if np.array_equal(indices, np.arange(indices[0], indices[-1] + 1))
+        else (f"({len(indices)} samples from {indices[0]})")
+    )
+
+
+def done_chunks(out: str | Path, plan: list[np.ndarray] | None = None) -> set[int]:
+    """Indices of the finished chunks: the files that read in full and hold chunks of this sweep
+    (with ``plan``, the sample indices of every chunk: exactly their planned samples). Any other
+    chunk file is named on stderr and removed (to be computed again)."""
+    out = Path(out)
+    manifest = read_manifest(out)
+    done = set()
+    for path in sorted((out / CHUNKS).glob("chunk_*.parquet")):
+        try:
+            chunk = int(path.stem.removeprefix("chunk_"))
+        except ValueError:
+            problem = "not a chunk name"
+        else:
+            planned = plan[chunk] if plan is not None and 0 <= chunk < len(plan) else None
+            problem = _chunk_problem(path, chunk, manifest, planned)
+        if problem is None:
+            done.add(chunk)
+        else:
+            print(f"jaxquad sweep: {path}: {problem}; removed, computed again", file=sys.stderr)
+            path.unlink()
+    return done
 
 
 def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
@@ -148,17 +213,20 @@ def results_metadata(out: str | Path, columns: list[str]) -> dict[bytes, bytes]:
 
 
 def write_chunk(out: str | Path, chunk: int, columns: dict[str, np.ndarray], meta: dict) -> None:
-    """Write one chunk's rows atomically, with ``meta`` (timing) in the file's metadata."""
+    """Write one chunk's rows atomically, with ``meta`` (timing), the config hash and the first
+    sample index in the file's metadata."""
+    manifest = read_manifest(out)
+    meta = meta | {"config_hash": manifest["config_hash"], "first_sample": int(columns["sample"][0])}
     table = pa.table(columns).replace_schema_metadata({_META_KEY: json.dumps(meta).encode()})
     atomic_write(_chunk_path(Path(out), chunk), lambda p: pq.write_table(table, p))
 
 
 def chunk_meta(out: str | Path) -> list[dict]:
-    """The metadata of every finished chunk, in chunk order."""
+    """The metadata of every chunk file, in chunk order (only the footers are read)."""
     out = Path(out)
     metas = []
-    for chunk in sorted(done_chunks(out)):
-        metadata = pq.read_schema(_chunk_path(out, chunk)).metadata or {}
+    for path in sorted((out / CHUNKS).glob("chunk_*.parquet")):  # verified when the run began (done_chunks)
+        metadata = pq.read_schema(path).metadata or {}
         metas.append(json.loads(metadata.get(_META_KEY, b"{}")))
     return metas
 
@@ -173,7 +241,10 @@ def combine(out: str | Path, count: int) -> Path:
     def write(path: Path) -> None:
         writer = None
         for chunk in range(count):
-            table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
+            try:
+                table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
+            except (OSError, pa.ArrowException) as error:
+                raise ValueError(f"{str(_chunk_path(out, chunk))!r}: unreadable ({error}); resume the sweep") from None
             if writer is None:
                 schema = table.schema.with_metadata(results_metadata(out, table.column_names))
                 writer = pq.ParquetWriter(path, schema)
@@ -188,7 +259,11 @@ def read_results(out: str | Path, columns: list[str] | None = None) -> pa.Table:
     path = Path(out) / RESULTS
     if not path.exists():
         raise ValueError(f"{str(out)!r}: no {RESULTS} (the sweep has not finished; resume it)")
-    return pq.read_table(path, columns=columns)
+    try:
+        return pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowException) as error:
+        message = " ".join(str(error).split())
+        raise ValueError(f"{str(path)!r}: unreadable ({message}); resume the sweep to rebuild it") from None
 
 
 def read_columns(out: str | Path, columns: list[str]) -> dict[str, np.ndarray]:
