@@ -208,7 +208,7 @@ def test_no_aux_no_adapt_switches_off_the_auxiliary_systems_and_adaptation_only(
 def test_results_file_carries_version_seed_hash_and_units_and_a_diverged_row_never_holds_the_bound(tmp_path):
     config = load_config(RUN)
     sampler = make_sampler(config)
-    storage.prepare(tmp_path, config, sampler.describe(), resume=False, overwrite=False)
+    storage.prepare(tmp_path, config, sampler.describe(), resume=False, overwrite=False, count=1)
     flags = {"diverged": [True, False], "blowup": [True, False], "success": [False, True]}
     flags |= {"bound_holds_kappa": [True, True], "bound_holds_kappa_prime": [True, True]}
     fields = {f.name: np.zeros((2, 3) if f.name == "nu_att" else 2) for f in dataclasses.fields(Metrics)}
