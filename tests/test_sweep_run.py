@@ -206,7 +206,7 @@ def test_no_aux_no_adapt_switches_off_the_auxiliary_systems_and_adaptation_only(
 
 
 def test_results_file_carries_version_seed_hash_and_units_and_a_diverged_row_never_holds_the_bound(tmp_path):
-    config = load_config(RUN)
+    config = load_config({**RUN, "variants": ["full"]})
     sampler = make_sampler(config)
     storage.prepare(tmp_path, config, sampler.describe(), resume=False, overwrite=False, count=1)
     flags = {"diverged": [True, False], "blowup": [True, False], "success": [False, True]}
