@@ -1,11 +1,45 @@
-"""Strict JAX for the whole suite: float64 available, no implicit rank or dtype promotion."""
+"""Strict JAX for the whole suite: float64 available, no implicit rank or dtype promotion.
 
-import jax
-import pytest
+One persistent compilation cache serves every process of a run: both pytest-xdist workers, the
+subprocesses the tests start (the CLI, the benchmark scripts, a second device count) and the
+notebook kernels, which inherit it through the environment. A program compiles once per run
+however many processes and jit wrappers build it (most of the suite's time is XLA compiling on
+a CPU), and once per checkout while its source and JAX stay the same; the cache key holds the
+program, the JAX version and the flags, so a stale entry is never used. Set
+JAX_COMPILATION_CACHE_DIR to place it elsewhere.
+"""
+
+import os
+from pathlib import Path
+
+_MIN_TIME, _MIN_SIZE = "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES"
+CACHE = {
+    "JAX_COMPILATION_CACHE_DIR": str(Path(__file__).resolve().parents[1] / ".pytest_cache" / "jax"),
+    _MIN_TIME: "0",  # every program, not only those compiling for over a second
+    _MIN_SIZE: "0",
+}
+for _name, _value in CACHE.items():
+    os.environ.setdefault(_name, _value)  # for the subprocesses and notebook kernels
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
 jax.config.update("jax_numpy_dtype_promotion", "strict")
+# and for this process, whose jax may have read the environment before this file set it
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ[_MIN_TIME]))
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", int(os.environ[_MIN_SIZE]))
+
+
+def pytest_collection_modifyitems(items):
+    """Under ``--dist loadgroup`` (make test) a test file runs on one worker, so its module fixtures
+    are built once, unless a test names a group of its own (``pytest.mark.xdist_group``): the
+    benchmark scripts, each in its own group, spread over the workers."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
 
 @pytest.fixture(scope="session")
