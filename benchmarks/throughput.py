@@ -1,6 +1,6 @@
 """Throughput of the metrics-only rollout (``jq.simulate_batch``): sample-steps per second.
 
-    python benchmarks/throughput.py [--quick] [--json FILE] [--devices N] [--T SECONDS]
+    python benchmarks/throughput.py [--quick | --smoke] [--json FILE] [--devices N] [--T SECONDS]
 
 For each dtype (float32, float64) and batch size (1, 64, 1024, 4096, 16384): the compile time
 (first call minus a later one), the best run time of ``--repeats`` calls, sample-steps/s =
@@ -24,15 +24,17 @@ HEADERS = ["dtype", "batch", "compile (s)", "run (s)", "sample-steps/s", "peak R
 
 
 def main() -> None:
-    parser = _common.parser(__doc__, "batches 1, 1024, 4096 and a 0.5 s horizon")
+    parser = _common.parser(
+        __doc__, "batches 1, 1024, 4096 and a 0.5 s horizon", smoke=f"batch 64, T = {_common.SMOKE_T} s"
+    )
     parser.add_argument("--json", type=Path, help="write {dtype: {batch: sample-steps/s}} here")
     parser.add_argument("--T", type=float, default=None, help="horizon (s); default 2 (0.5 with --quick)")
     args = parser.parse_args()
     _common.start(args)
     import jaxquad as jq
 
-    batches = (1, 1024, 4096) if args.quick else BATCHES
-    horizon = jq.Horizon(args.T or (0.5 if args.quick else 2.0), 1e-3)
+    batches = (64,) if args.smoke else (1, 1024, 4096) if args.quick else BATCHES
+    horizon = jq.Horizon(args.T or (_common.SMOKE_T if args.smoke else 0.5 if args.quick else 2.0), 1e-3)
     print(f"# metrics-only rollout, scenario A default preset, T = {horizon.T} s, dt = {horizon.dt} s")
     rows, result = [], {}
     for dtype in ("float32", "float64"):

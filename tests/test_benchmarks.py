@@ -1,5 +1,6 @@
 """Every benchmark script's ``main()`` runs at a tiny size (``--smoke``: horizons of 0.05 s, a
-few samples), so none can rot; the numbers at that size mean nothing and no timing is checked."""
+few samples), so none can rot; the numbers at that size mean nothing and no timing is checked.
+Each script is a group of its own (conftest.py), so the pytest-xdist workers share them out."""
 
 import os
 import subprocess
@@ -9,18 +10,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKED = ["attack_vs_random", "compare", "roofline", "tune_adaptation", "tune_estimators", "tune_failures",
-          "tune_landscape"]  # fmt: skip
-NOT_YET = {"throughput", "gradient_cost"}  # no --smoke size yet
+SMOKED = ["attack_vs_random", "compare", "gradient_cost", "roofline", "throughput", "tune_adaptation",
+          "tune_estimators", "tune_failures", "tune_landscape"]  # fmt: skip
 
 
 def test_every_benchmark_script_is_run_here():
     scripts = {p.stem for p in (ROOT / "benchmarks").glob("*.py") if "def main(" in p.read_text()}
-    assert scripts == set(SMOKED) | NOT_YET
+    assert scripts == set(SMOKED)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", SMOKED)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xdist_group(f"benchmark {n}")) for n in SMOKED])
 def test_benchmark_runs_at_a_tiny_size(name, tmp_path):
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), "--smoke"],
