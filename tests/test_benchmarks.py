@@ -12,6 +12,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SMOKED = ["attack_vs_random", "compare", "gradient_cost", "roofline", "throughput", "tune_adaptation",
           "tune_estimators", "tune_failures", "tune_landscape"]  # fmt: skip
+# One CPU device: on a CPU each device compiles its own copy of a program (the cache key holds the
+# device), which doubles the compile time of a smoke run; several devices are exercised by
+# test_sweep_cli.py (4), test_gradients.py (2), test_distributed.py (2 processes) and the notebooks.
+ONE_DEVICE = "--xla_force_host_platform_device_count=1"
 
 
 def test_every_benchmark_script_is_run_here():
@@ -24,6 +28,7 @@ def test_every_benchmark_script_is_run_here():
 def test_benchmark_runs_at_a_tiny_size(name, tmp_path):
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), "--smoke"],
-        cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path)}, capture_output=True, text=True, timeout=900,
+        cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path), "XLA_FLAGS": ONE_DEVICE}, capture_output=True, text=True,
+        timeout=900,
     )  # fmt: skip
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]
