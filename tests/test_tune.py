@@ -24,7 +24,7 @@ from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
 from jaxquad.tune.problem import base_gains, make_problem, make_space, smoothing_offsets
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
-from jaxquad.tune.train import Taken, gradient_tune, tuner
+from jaxquad.tune.train import Taken, gradient_tune, learning_rate, tuner
 
 TRAIN = """
 name = "tiny"
@@ -106,7 +106,7 @@ def test_any_raw_input_gives_a_valid_gain_set_inside_the_ranges(values):
         shape = np.shape(jq.get_path(base, r.path))
         raw[r.path] = jnp.asarray(np.reshape([next(it) for _ in range(int(np.prod(shape)))], shape))
     gains = space.gains(raw, base)
-    jq.check_gains(gains)  # every stability condition of SPEC Section 6
+    jq.check_gains(gains)  # every stability condition of docs/model.md §6
     for r in space.ranges:
         g = np.asarray(jq.get_path(gains, r.path))
         assert np.all(g >= np.asarray(r.lo) * (1 - 1e-12)) and np.all(g <= np.asarray(r.hi) * (1 + 1e-12))
@@ -153,6 +153,15 @@ def test_tuner_step_is_a_pure_function_of_its_state():
     assert taken.rejected and back.scale == 0.5
     for k in raw:
         np.testing.assert_allclose(back.raw[k], nan.best[k] + 0.5 * nan.best_step[k], rtol=1e-12)
+
+
+@pytest.mark.parametrize("schedule", ["cosine", "constant"])
+def test_warmup_starts_at_a_positive_rate_and_reaches_the_full_rate(tmp_path, schedule):
+    config = _config(tmp_path, schedule=schedule, warmup=3, steps=10, learning_rate=0.2)
+    rates = [float(learning_rate(config)(k)) for k in range(5)]
+    np.testing.assert_allclose(rates[:4], [0.05, 0.1, 0.15, 0.2], rtol=1e-6)  # lr (k + 1) / (warmup + 1)
+    assert rates[4] <= 0.2 + 1e-7
+    assert float(learning_rate(_config(tmp_path, schedule=schedule, warmup=0))(0)) == pytest.approx(0.3)
 
 
 def test_nan_gradient_skips_the_update_and_is_logged(problem, tmp_path):
@@ -380,5 +389,5 @@ def test_table2_failures_on_held_out_samples_are_tilt_cap_limit_cycles_of_the_dr
         ACTIVE, *worst["limit_shares"].values()
     )
     sampler = make_sampler(held, "float32")  # the listed values are that sample's own draw
-    drawn = sampler.columns(sampler.draw(np.array([worst["index"]])))
+    drawn = sampler.values(sampler.draw(np.array([worst["index"]])))
     assert worst["sampled"] == {k: float(v[0]) for k, v in drawn.items() if k != "scenario" and np.isfinite(v[0])}

@@ -34,7 +34,7 @@ from jaxquad.sim import adjoint, layout, reference_rollout
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon, Trajectory, metrics_rollout, trajectory_rollout
 
-DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (SPEC Section 7)
+DEFAULT_HORIZON = Horizon()  # 20 s at dt = 1 ms (docs/model.md §7)
 BLOCK = 256  # samples per device and block: the rows of one step stay in the L2 cache (RESULTS.md)
 LANES = 16  # blocks are multiples of this (the widest float32 vector), so no sample runs in a loop tail
 
@@ -73,7 +73,7 @@ def simulate_batch(
     Called with arrays, each of ``jax.local_devices()`` runs its share of the batch through the
     same single-device program, so every sample's metrics are the same bit for bit whatever the
     batch size and device count; traced (under ``jax.grad``, ``jax.jit``), the batch is split by
-    ``jax.shard_map`` inside the caller's program. The call returns before the devices finish."""
+    ``jax.shard_map`` inside the caller's program."""
     check_params(params)
     if unroll < 1:
         raise ValueError(f"unroll = {unroll!r}: must be a positive integer")

@@ -28,6 +28,7 @@ import jaxquad as jq
 from jaxquad._pytree import _split
 from jaxquad.io.disturbance_io import disturbance_from_dict
 from jaxquad.io.gains_io import gains_from_dict
+from jaxquad.sweep import columns
 from jaxquad.sweep.config import SCENARIO_PATH, SampleEntry, SweepConfig
 
 _NORMAL = NormalDist()
@@ -67,6 +68,7 @@ class Sampler:
     targets: list[list[Target]]
     channels: list[int]  # values per entry and sample: L (the leading length) when per_channel, else 1
     batched: list[bool]
+    by_scenario: list[bool]  # batched only because the scenarios' values differ (no entry samples it)
 
     @property
     def in_axes(self) -> jq.Params:
@@ -92,28 +94,52 @@ class Sampler:
                 values.append(drawn)
         return Draws(indices=indices, scenario=scenario, values=values)
 
+    def values(self, draws: Draws) -> dict[str, np.ndarray]:
+        """The sampled values: ``scenario`` and each entry's draws (per channel by name,
+        ``d_scale_x`` ... ``d_scale_psi``); NaN where an entry's ``scenarios`` excludes the sample's
+        scenario."""
+        return dict(self._columns(draws, physical=False))
+
     def columns(self, draws: Draws) -> dict[str, np.ndarray]:
-        """Result columns: ``scenario`` and each entry's drawn values (per channel ``name[k]``);
-        NaN where an entry's ``scenarios`` excludes the sample's scenario."""
-        out = {"scenario": draws.scenario.astype(str)}
-        for entry, value in zip(self.entries, draws.values, strict=True):
+        """Result columns: :meth:`values`, each factor or offset followed by the physical values it
+        gives (the parameter elements flown, named by path: ``plant.m`` in kg beside ``mass_scale``)."""
+        return dict(self._columns(draws, physical=True))
+
+    def _columns(self, draws: Draws, physical: bool) -> list[tuple[str, np.ndarray]]:
+        leaves = self.leaves(draws) if physical else []
+        n = len(draws.indices)
+        out = [("scenario", draws.scenario.astype(str))]
+        for entry, targets, value in zip(self.entries, self.targets, draws.values, strict=True):
             applies = _applies(entry, draws.scenario)
             shown = np.where(applies[:, None] if value.ndim == 2 else applies, value, np.nan)
             if entry.per_channel:
-                out |= {f"{entry.column}[{k}]": shown[:, k] for k in range(shown.shape[1])}
+                path = entry.paths[0]
+                out += [(columns.channel_column(entry.column, path, k), shown[:, k]) for k in range(shown.shape[1])]
             else:
-                out[entry.column] = shown
+                out.append((entry.column, shown))
+            if not physical or entry.mode == "set":  # a set value is the parameter value already
+                continue
+            for t in targets:
+                for position in np.ndindex(t.shape):
+                    index = t.index + position
+                    leaf = leaves[t.leaf]
+                    element = leaf[(slice(None), *index)] if self.batched[t.leaf] else np.full(n, leaf[index])
+                    out.append((columns.path_column(self.names[t.leaf], index), element.astype(np.float64)))
         return out
 
     def describe(self) -> dict[str, str]:
         """What each sampled column holds (for the manifest and the report)."""
         out = {"scenario": f"scenario, {_law(self.config.scenario_entry)}"}
         for entry, channels in zip(self.entries, self.channels, strict=True):
-            what = {"set": "value of", "scale": "factor on the nominal", "shift": "offset from the nominal"}[entry.mode]
             only = "" if entry.scenarios is None else f" (scenarios {', '.join(entry.scenarios)} only)"
-            text = f"{what} {' = '.join(entry.paths)}"
+            text = f"{columns.MODE_WORDS[entry.mode]} {' = '.join(entry.paths)}"
             if entry.per_channel:
-                out |= {f"{entry.column}[{k}]": f"{text}, index [{k}], {_law(entry)}{only}" for k in range(channels)}
+                path = entry.paths[0]
+                out |= {
+                    columns.channel_column(entry.column, path, k): f"{text}, channel {columns.channel_name(path, k)}, "
+                    f"{_law(entry)}{only}"
+                    for k in range(channels)
+                }
             else:
                 out[entry.column] = f"{text}, {_law(entry)}{only}"
         return out
@@ -135,19 +161,31 @@ class Sampler:
             out.append(_cast(leaf, self.dtype))
         return out
 
+    def scenario_leaves(self, draws: Draws) -> tuple[list[np.ndarray], list[bool]]:
+        """(leaves, batched) of samples that all share one scenario: the leaves that only the
+        scenario varies are shared (cheaper to run: functions of time alone are then computed
+        once per step, not per sample), the others as in :meth:`leaves`."""
+        scenario = str(draws.scenario[0])
+        if not np.all(draws.scenario == scenario):
+            raise ValueError("scenario_leaves needs samples of one scenario")
+        leaves = self.leaves(draws)
+        for j in np.flatnonzero(self.by_scenario):
+            leaves[j] = self._shared(int(j), scenario)
+        return leaves, [b and not s for b, s in zip(self.batched, self.by_scenario, strict=True)]
+
     def params(self, draws: Draws) -> tuple[jq.Params, jq.Params]:
         """(batched Params of jax arrays, in_axes)."""
         leaves = [jnp.asarray(x) for x in self.leaves(draws)]
         return jax.tree.unflatten(self.treedef, leaves), self.in_axes
 
-    def _shared(self, j: int) -> np.ndarray:
-        """A shared leaf: the first scenario's value with the fixed entries applied."""
-        base = self.bases[self.config.scenarios[0]][j]
-        leaf = np.array(base[None])
+    def _shared(self, j: int, scenario: str | None = None) -> np.ndarray:
+        """A shared leaf: the value of ``scenario`` (default the first) with the fixed entries applied."""
+        scenario = self.config.scenarios[0] if scenario is None else scenario
+        leaf = np.array(self.bases[scenario][j][None])
         for entry, targets in zip(self.entries, self.targets, strict=True):
             mine = [t for t in targets if t.leaf == j]
             if mine:
-                _apply(leaf, entry, mine, np.full(1, entry.value), _applies(entry, np.array(self.config.scenarios[:1])))
+                _apply(leaf, entry, mine, np.full(1, entry.value), _applies(entry, np.array([scenario])))
         return _cast(leaf[0], self.dtype)
 
     def _all_channels(self) -> list[int]:
@@ -277,12 +315,12 @@ def _check_overlaps(entries: list[SampleEntry], targets: list[list[Target]], nam
 def _check_columns(entries: list[SampleEntry], channels: list[int]) -> None:
     """Result column names must be distinct and must not shadow the fixed columns or a metric."""
     reserved = {"sample", "variant", "scenario", *(f.name for f in dataclasses.fields(jq.Metrics))}
-    columns = [
-        f"{e.column}[{k}]" if e.per_channel else e.column
+    names = [
+        columns.channel_column(e.column, e.paths[0], k) if e.per_channel else e.column
         for e, c in zip(entries, channels, strict=True)
         for k in range(c)
     ]
-    clash = sorted({c for c in columns if columns.count(c) > 1 or c.partition("[")[0] in reserved})
+    clash = sorted({c for c in names if names.count(c) > 1 or c.partition("[")[0] in reserved})
     if clash:
         raise ValueError(f"sample entry names give the column(s) {clash}, which are taken: rename with 'name'")
 
@@ -309,13 +347,17 @@ def make_sampler(config: SweepConfig, dtype: str | None = None) -> Sampler:
     _check_columns(entries, channels)
     varies = len(config.scenarios) > 1
     first = bases[config.scenarios[0]]
-    batched = [varies and any(not np.array_equal(b[j], first[j]) for b in bases.values()) for j in range(len(names))]
+    by_scenario = [
+        varies and any(not np.array_equal(b[j], first[j]) for b in bases.values()) for j in range(len(names))
+    ]
+    batched = list(by_scenario)
     for entry, entry_targets in zip(entries, targets, strict=True):
         filtered = varies and entry.scenarios is not None and not set(config.scenarios) <= set(entry.scenarios)
         if entry.dist != "fixed" or filtered:
             for t in entry_targets:
                 batched[t.leaf] = True
-    return Sampler(config, np.dtype(dtype), treedef, names, bases, entries, targets, channels, batched)
+                by_scenario[t.leaf] = False
+    return Sampler(config, np.dtype(dtype), treedef, names, bases, entries, targets, channels, batched, by_scenario)
 
 
 def sample(config: SweepConfig, indices: np.ndarray, dtype: str | None = None) -> tuple[jq.Params, jq.Params]:
@@ -377,3 +419,39 @@ def _corner(entries: list[SampleEntry], row: np.ndarray) -> str:
     if len(set(ends)) <= 1:
         return f"every sampled value at the {ends[0] if ends else 'low'} end of its range"
     return ", ".join(f"{e.column} at the {end} end" for e, end in zip(entries, ends, strict=True)) + " of their ranges"
+
+
+CHECK_BLOCK = 4096  # samples drawn and checked at once by check_samples
+
+
+def check_samples(config: SweepConfig, count: int | None = None) -> None:
+    """Draw every sample of the sweep (the first ``count`` when given) on the host and check its
+    parameters (jq.check_params), block by block; the first invalid sample is a ``ValueError``
+    naming its index and sampled values. Catches what the corners of :func:`check_config`
+    cannot: a combination of values that only some draws reach."""
+    sampler = make_sampler(config, "float32")
+    count = config.n_samples if count is None else count
+
+    def check(indices: np.ndarray) -> None:
+        draws = sampler.draw(indices)
+        jq.check_params(jax.tree.unflatten(sampler.treedef, sampler.leaves(draws)))
+
+    for start in range(0, count, CHECK_BLOCK):
+        block = np.arange(start, min(start + CHECK_BLOCK, count))
+        try:
+            check(block)
+        except ValueError:
+            while len(block) > 1:  # halve to the first invalid sample
+                low, high = block[: len(block) // 2], block[len(block) // 2 :]
+                try:
+                    check(low)
+                    block = high
+                except ValueError:
+                    block = low
+            try:
+                check(block)
+            except ValueError as error:
+                values = sampler.columns(sampler.draw(block))
+                shown = ", ".join(f"{k} = {v[0]:.6g}" if k != "scenario" else f"scenario {v[0]}"
+                                  for k, v in values.items())  # fmt: skip
+                raise ValueError(f"sample {int(block[0])} ({shown}): {error}") from None

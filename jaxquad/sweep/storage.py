@@ -2,11 +2,17 @@
 
     DIR/manifest.json          config, its hash, chunk plan, column meanings
     DIR/chunks/chunk_NNNNNN.parquet   rows of one chunk; timing in the file's metadata
-    DIR/results.parquet        every chunk in order: one row per (sample, variant)
+    DIR/results.parquet        every chunk in order: one row per (sample, variant); the version,
+                               seed, config hash and column units in the file's metadata
 
 Every file is written to a temporary name in the same folder and renamed (``os.replace``),
 so a chunk file exists only when complete: a run killed at any point (Ctrl-C, ``kill -9``)
 leaves finished chunks and perhaps a temporary file, which a resumed run removes.
+
+A chunk's metadata holds the config hash and its first sample index next to its timing; a
+chunk is trusted only when it reads in full, holds the manifest's hash and exactly its planned
+samples (every variant of each). Any other file under that name (damaged, truncated, copied
+from another chunk or another sweep) is named on stderr, removed and computed again.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,7 +30,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from jaxquad import __version__
 from jaxquad.sim.metrics import Metrics
+from jaxquad.sweep.columns import column_units
 from jaxquad.sweep.config import SweepConfig
 
 FORMAT = "jaxquad-sweep/1"
@@ -33,6 +42,7 @@ RESULTS = "results.parquet"
 # what a sweep writes into DIR (removed by --overwrite)
 OWNED = (MANIFEST, CHUNKS, RESULTS, "summary.json", "summary.md", "plots", "worst")
 _META_KEY = b"jaxquad"
+_REDO = "redo the sweep with --overwrite"
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -48,17 +58,8 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 
 def chunk_size(config: SweepConfig) -> int:
-    """Samples per chunk: the config's chunk_size, at most n_samples."""
+    """Samples per chunk: the config's chunk_size (settled by ``jaxquad.sweep.runner.plan``), at most n_samples."""
     return min(config.chunk_size, config.n_samples)
-
-
-def chunk_indices(config: SweepConfig, chunk: int) -> np.ndarray:
-    size = chunk_size(config)
-    return np.arange(chunk * size, min((chunk + 1) * size, config.n_samples))
-
-
-def n_chunks(config: SweepConfig) -> int:
-    return -(-config.n_samples // chunk_size(config))
 
 
 def _chunk_path(out: Path, chunk: int) -> Path:
@@ -66,15 +67,29 @@ def _chunk_path(out: Path, chunk: int) -> Path:
 
 
 def read_manifest(out: str | Path) -> dict:
+    """The manifest of the sweep in ``out``; a missing, unreadable or incomplete one is a
+    ``ValueError`` naming it."""
     path = Path(out) / MANIFEST
-    if not path.exists():
+    if not path.is_file():
         raise ValueError(f"{str(out)!r}: not a sweep folder (no {MANIFEST})")
-    return json.loads(path.read_text())
+    try:
+        manifest = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{str(path)!r}: damaged manifest, not JSON ({error}); {_REDO}") from None
+    keys = ("format", "config_hash", "config", "chunk_size", "n_chunks", "columns")
+    missing = [k for k in keys if k not in manifest] if isinstance(manifest, dict) else list(keys)
+    if missing:
+        raise ValueError(f"{str(path)!r}: damaged manifest (no {', '.join(missing)}); {_REDO}")
+    if manifest["format"] != FORMAT:
+        raise ValueError(f"{str(path)!r}: format {manifest['format']!r}, this jaxquad reads {FORMAT!r}; {_REDO}")
+    return manifest
 
 
-def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool) -> dict:
-    """Create DIR with a new manifest, or (``resume``) check that DIR holds this same config
-    and remove temporary files of an interrupted run. Returns the manifest."""
+def prepare(
+    out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool, count: int
+) -> dict:
+    """Create DIR with a new manifest (``count`` chunks), or (``resume``) check that DIR holds this
+    same config and remove temporary files of an interrupted run. Returns the manifest."""
     out = Path(out)
     digest = config.config_hash()
     if (out / MANIFEST).exists():
@@ -105,7 +120,7 @@ def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resum
         "config_hash": digest,
         "config": config.to_dict(),
         "chunk_size": chunk_size(config),
-        "n_chunks": n_chunks(config),
+        "n_chunks": count,
         "columns": columns,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
@@ -113,13 +128,59 @@ def prepare(out: str | Path, config: SweepConfig, columns: dict[str, str], resum
     return manifest
 
 
-def done_chunks(out: str | Path) -> set[int]:
-    """Indices of the chunks whose files exist (complete by construction)."""
-    return {int(p.stem.removeprefix("chunk_")) for p in (Path(out) / CHUNKS).glob("chunk_*.parquet")}
+def _chunk_problem(path: Path, chunk: int, manifest: dict, indices: np.ndarray | None) -> str | None:
+    """Why the file of ``chunk`` cannot be trusted, or None when it holds that chunk of this sweep
+    (its planned sample ``indices``, when given, each once per variant)."""
+    variants = len(manifest["config"]["variants"])
+    if not 0 <= chunk < manifest["n_chunks"]:
+        return f"chunk {chunk} is not in the plan of {manifest['n_chunks']} chunks"
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as error:
+        return f"unreadable ({' '.join(str(error).split())})"
+    meta = json.loads((table.schema.metadata or {}).get(_META_KEY, b"{}"))
+    if meta.get("config_hash") != manifest["config_hash"]:
+        return "written by another config (its hash differs from the manifest's)"
+    if "sample" not in table.column_names or table.num_rows % variants:
+        return "does not hold whole samples of this sweep"
+    if indices is not None and not np.array_equal(table["sample"].to_numpy(), np.repeat(indices, variants)):
+        return f"does not hold its planned samples {_span(indices)}"
+    return None
+
+
+def _span(indices: np.ndarray) -> str:
+    return (
+        f"{indices[0]}..{indices[-1]}"
+        if np.array_equal(indices, np.arange(indices[0], indices[-1] + 1))
+        else (f"({len(indices)} samples from {indices[0]})")
+    )
+
+
+def done_chunks(out: str | Path, plan: list[np.ndarray] | None = None) -> set[int]:
+    """Indices of the finished chunks: the files that read in full and hold chunks of this sweep
+    (with ``plan``, the sample indices of every chunk: exactly their planned samples). Any other
+    chunk file is named on stderr and removed (to be computed again)."""
+    out = Path(out)
+    manifest = read_manifest(out)
+    done = set()
+    for path in sorted((out / CHUNKS).glob("chunk_*.parquet")):
+        try:
+            chunk = int(path.stem.removeprefix("chunk_"))
+        except ValueError:
+            problem = "not a chunk name"
+        else:
+            planned = plan[chunk] if plan is not None and 0 <= chunk < len(plan) else None
+            problem = _chunk_problem(path, chunk, manifest, planned)
+        if problem is None:
+            done.add(chunk)
+        else:
+            print(f"jaxquad sweep: {path}: {problem}; removed, computed again", file=sys.stderr)
+            path.unlink()
+    return done
 
 
 def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
-    """Every SPEC Section 8 metric as a column (float64 or bool); nu_att as nu_att[0..2]."""
+    """Every docs/model.md §8 metric as a column (float64 or bool); nu_att as nu_att[0..2]."""
     out = {}
     for field in dataclasses.fields(Metrics):
         value = np.asarray(getattr(metrics, field.name))
@@ -128,21 +189,44 @@ def metric_columns(metrics: Metrics) -> dict[str, np.ndarray]:
             out |= {f"{field.name}[{k}]": value[:, k] for k in range(value.shape[1])}
         else:
             out[field.name] = value
-    return out
+    return _judged(out)
+
+
+def _judged(columns: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The UUB bound check is not judged on a diverged run: ``bound_holds_*`` is False there
+    (the ``diverged`` column says why)."""
+    for name in ("bound_holds_kappa", "bound_holds_kappa_prime"):
+        columns[name] = columns[name].astype(bool) & ~columns["diverged"].astype(bool)
+    return columns
+
+
+def results_metadata(out: str | Path, columns: list[str]) -> dict[bytes, bytes]:
+    """results.parquet's file metadata under the key ``jaxquad``: the package version, the
+    config's seed and hash (as in the manifest), the config itself and every column's unit."""
+    manifest = read_manifest(out)
+    config = SweepConfig.model_validate(manifest["config"])
+    meta = {
+        "format": FORMAT, "jaxquad_version": __version__, "seed": config.seed,
+        "config_hash": manifest["config_hash"], "config": manifest["config"], "units": column_units(config, columns),
+    }  # fmt: skip
+    return {_META_KEY: json.dumps(meta).encode()}
 
 
 def write_chunk(out: str | Path, chunk: int, columns: dict[str, np.ndarray], meta: dict) -> None:
-    """Write one chunk's rows atomically, with ``meta`` (timing) in the file's metadata."""
+    """Write one chunk's rows atomically, with ``meta`` (timing), the config hash and the first
+    sample index in the file's metadata."""
+    manifest = read_manifest(out)
+    meta = meta | {"config_hash": manifest["config_hash"], "first_sample": int(columns["sample"][0])}
     table = pa.table(columns).replace_schema_metadata({_META_KEY: json.dumps(meta).encode()})
     atomic_write(_chunk_path(Path(out), chunk), lambda p: pq.write_table(table, p))
 
 
 def chunk_meta(out: str | Path) -> list[dict]:
-    """The metadata of every finished chunk, in chunk order."""
+    """The metadata of every chunk file, in chunk order (only the footers are read)."""
     out = Path(out)
     metas = []
-    for chunk in sorted(done_chunks(out)):
-        metadata = pq.read_schema(_chunk_path(out, chunk)).metadata or {}
+    for path in sorted((out / CHUNKS).glob("chunk_*.parquet")):  # verified when the run began (done_chunks)
+        metadata = pq.read_schema(path).metadata or {}
         metas.append(json.loads(metadata.get(_META_KEY, b"{}")))
     return metas
 
@@ -157,8 +241,13 @@ def combine(out: str | Path, count: int) -> Path:
     def write(path: Path) -> None:
         writer = None
         for chunk in range(count):
-            table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
-            writer = writer or pq.ParquetWriter(path, table.schema)
+            try:
+                table = pq.read_table(_chunk_path(out, chunk)).replace_schema_metadata(None)
+            except (OSError, pa.ArrowException) as error:
+                raise ValueError(f"{str(_chunk_path(out, chunk))!r}: unreadable ({error}); resume the sweep") from None
+            if writer is None:
+                schema = table.schema.with_metadata(results_metadata(out, table.column_names))
+                writer = pq.ParquetWriter(path, schema)
             writer.write_table(table)
         writer.close()
 
@@ -170,7 +259,11 @@ def read_results(out: str | Path, columns: list[str] | None = None) -> pa.Table:
     path = Path(out) / RESULTS
     if not path.exists():
         raise ValueError(f"{str(out)!r}: no {RESULTS} (the sweep has not finished; resume it)")
-    return pq.read_table(path, columns=columns)
+    try:
+        return pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowException) as error:
+        message = " ".join(str(error).split())
+        raise ValueError(f"{str(path)!r}: unreadable ({message}); resume the sweep to rebuild it") from None
 
 
 def read_columns(out: str | Path, columns: list[str]) -> dict[str, np.ndarray]:

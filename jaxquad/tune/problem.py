@@ -22,7 +22,7 @@ from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import make_sampler
 from jaxquad.tune.config import TuneConfig
 from jaxquad.tune.objective import Weights, aggregate, batch_metrics, objective, sample_cost
-from jaxquad.tune.space import Range, Space, check_range, default_range
+from jaxquad.tune.space import Range, Space, check_range, check_start, default_range
 
 Raw = dict[str, jax.Array]
 
@@ -80,6 +80,7 @@ def make_space(config: TuneConfig, base: Gains) -> Space:
         hi = default.hi if spec.max is None else tuple(np.atleast_1d(spec.max).tolist())
         r = Range(path, lo, hi)
         check_range(r, base)
+        check_start(r, base)
         ranges.append(r)
     return Space(tuple(ranges))
 
@@ -87,10 +88,10 @@ def make_space(config: TuneConfig, base: Gains) -> Space:
 def make_problem(config: TuneConfig) -> Problem:
     """Build the training problem of a config (samples 0..train_samples-1 of ``train``)."""
     sweep = load_config(config.resolve(config.train))
+    base = base_gains(config, sweep)
+    space = make_space(config, base)  # the ranges checked before anything is drawn
     sampler = make_sampler(sweep, config.dtype)
     params, in_axes = sampler.params(sampler.draw(np.arange(config.train_samples)))
-    base = base_gains(config, sweep)
-    space = make_space(config, base)
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
     horizon = sweep.horizon
     offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
