@@ -254,7 +254,6 @@ def test_sweep_command_line_refuses(work, capsys, argv, named):
 def _sweep_folder(work: Path, chunks: int = 2) -> Path:
     """A sweep folder of sweep.toml with ``chunks`` chunks written by storage (made-up metric rows)."""
     from jaxquad.sweep import load_config, storage
-
     from jaxquad.sweep.runner import plan
 
     out = work / "swept"
