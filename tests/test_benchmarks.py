@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKED = ["attack_vs_random", "compare", "gradient_cost", "roofline", "throughput", "tune_adaptation",
+SMOKED = ["attack_vs_random", "compare", "compile_times", "gradient_cost", "roofline", "throughput", "tune_adaptation",
           "tune_estimators", "tune_failures", "tune_landscape"]  # fmt: skip
 # One CPU device: on a CPU each device compiles its own copy of a program (the cache key holds the
 # device), which doubles the compile time of a smoke run; several devices are exercised by
