@@ -85,7 +85,7 @@ def test_new_values_of_mass_gains_and_amplitudes_do_not_retrace():
     assert len(traces) == 1
     batched, axes = jq.stack(_variants())
     jq.simulate_batch(batched, axes, SHORT)
-    size = compiled._batch._cache_size()
+    size = compiled._local_jit._cache_size()
     scaled = jq.Params(
         **{
             **vars(batched),
@@ -93,7 +93,7 @@ def test_new_values_of_mass_gains_and_amplitudes_do_not_retrace():
         }
     )
     jq.simulate_batch(scaled, axes, SHORT)
-    assert compiled._batch._cache_size() == size
+    assert compiled._local_jit._cache_size() == size
 
 
 def test_batch_by_path_equals_stack_of_single_runs():

@@ -23,7 +23,7 @@ from jaxquad.io.out_dir import check_out
 from jaxquad.model import closed_loop
 from jaxquad.sweep import report, storage, summary
 from jaxquad.sweep.config import SweepConfig
-from jaxquad.sweep.runner import run_sweep
+from jaxquad.sweep.runner import RUNS_PER_DEVICE, run_sweep
 from jaxquad.sweep.sampling import check_samples
 
 
@@ -62,7 +62,10 @@ def check_chunk_memory(config: SweepConfig) -> None:
     fit in ``runs.MEMORY_SHARE`` of the machine's memory (an estimate)."""
     params = jax.eval_shape(lambda: jq.make(config.preset, dtype="float32"))
     values = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(jax.eval_shape(closed_loop.init, params)))
-    runs_per_chunk = storage.chunk_size(config) * len(config.variants)
+    if config.chunk_size is None:  # the runner's default: at most RUNS_PER_DEVICE runs per device
+        runs_per_chunk = min(config.n_samples * len(config.variants), len(jax.local_devices()) * RUNS_PER_DEVICE)
+    else:
+        runs_per_chunk = min(config.chunk_size, config.n_samples) * len(config.variants)
     need = runs_per_chunk * values * np.dtype(config.dtype).itemsize * _RUN_BYTES_FACTOR
     have = runs.machine_memory()
     if need > runs.MEMORY_SHARE * have:
