@@ -59,8 +59,8 @@ def test_a_wheel_installed_outside_the_repository_runs_shipped_configs_by_name(t
     # The wheel is built from the tree; the fresh venv gets the wheel alone (--no-deps) and sees the
     # dependencies through a path entry to this environment's site-packages (no editable finder:
     # its .pth files are not processed), so nothing is downloaded and jaxquad comes from the wheel.
-    # About 30 s on 2 cores (build, install, `jaxquad list`, a 2-sample sweep by shipped names),
-    # so it runs in make test.
+    # About 30 s on 2 cores (build, install, `jaxquad list`, `jaxquad sweep default --smoke` on 2
+    # samples by shipped names), so it runs in make test.
     wheels = tmp_path / "wheels"
     pip = [sys.executable, "-m", "pip"]
     _run([*pip, "wheel", "--no-deps", "--no-build-isolation", "-q", str(ROOT), "-w", str(wheels)], tmp_path)
@@ -86,9 +86,8 @@ def test_a_wheel_installed_outside_the_repository_runs_shipped_configs_by_name(t
         "default",
         "--gains",
         "recommended",
+        "--smoke",
         "--n",
-        "2",
-        "--chunk-size",
         "2",
         "--no-plots",
         "--no-progress",

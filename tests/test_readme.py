@@ -26,7 +26,7 @@ PYTHON_SMALL = {
 }
 # bash: options appended per command (the sweep keeps its config's 20 s horizon, with 2 samples)
 BASH_SMALL = {
-    "jaxquad sweep": "--n 2 --chunk-size 2 --no-plots --no-progress",
+    "jaxquad sweep": "--smoke --n 2 --no-plots --no-progress",
     "jaxquad simulate": "--T 0.05",
 }
 
