@@ -12,7 +12,6 @@ plain disturbance file: ``jaxquad simulate --disturbance FILE`` replays it.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from jaxquad.cli import options
 
@@ -21,8 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "config", type=options.shipped("attacks"), help="attack config (TOML) or shipped name, e.g. default"
     )
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier attack in --out")
+    options.add_output(parser, "attack")
     parser.add_argument("--scenario", default="A", choices=("A", "B"), help="reference of scenario A (default) or B")
     parser.add_argument("--preset", default="default", choices=("default", "paper"),
                         help="default (the spec's flying preset) or paper")  # fmt: skip

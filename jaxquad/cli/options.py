@@ -16,6 +16,12 @@ import numpy as np
 DTYPES = ("float32", "float64")
 
 
+def add_output(parser: argparse.ArgumentParser, what: str = "run") -> None:
+    """``--out DIR`` (required) and ``--overwrite`` (replace an earlier ``what`` there)."""
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--overwrite", action="store_true", help=f"replace the files of an earlier {what} in --out")
+
+
 def add_run_options(parser: argparse.ArgumentParser, dtype: str = "float64") -> None:
     """Options shared by every command that builds parameters."""
     parser.add_argument("--preset", default="default", choices=("default", "paper"),

@@ -4,15 +4,13 @@ comparison table."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from jaxquad.cli import options
 from jaxquad.io.out_dir import check_out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier run in --out")
+    options.add_output(parser)
     options.add_run_options(parser)
 
 

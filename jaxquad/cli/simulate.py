@@ -4,7 +4,6 @@ the main metrics and the compile and run times printed."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from jaxquad.cli import options
 from jaxquad.io.out_dir import check_out
@@ -15,8 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="A (constant disturbances) or B (time-varying)")  # fmt: skip
     parser.add_argument("--save-every", type=options.positive, default=10,
                         help="keep every n-th step in trajectory.npz (default 10)")  # fmt: skip
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--overwrite", action="store_true", help="replace the files of an earlier run in --out")
+    options.add_output(parser)
     options.add_run_options(parser)
 
 

@@ -45,7 +45,7 @@ from tqdm import tqdm
 import jaxquad as jq
 from jaxquad.sweep import storage, variants
 from jaxquad.sweep.config import SweepConfig
-from jaxquad.sweep.sampling import Sampler, make_sampler
+from jaxquad.sweep.sampling import Draws, Sampler, make_sampler
 
 RUNS_PER_DEVICE = 2048  # most runs (samples x variants) per device in a chunk without a chunk_size: 8 blocks
 MIN_CHUNKS = 4  # fewest chunks without a chunk_size (when there are that many samples)
@@ -90,9 +90,9 @@ def plan(config: SweepConfig, out: Path, resume: bool) -> tuple[Sampler, list[np
     return sampler, chunks(sampler, storage.chunk_size(sampler.config))
 
 
-def batch(sampler: Sampler, indices: np.ndarray, size: int) -> tuple[jq.Params, jq.Params]:
-    """(params, in_axes) of one chunk's runs: its sample indices, padded to ``size`` with the last
-    one, times the variants (sample-major), on the host."""
+def batch(sampler: Sampler, indices: np.ndarray, size: int) -> tuple[jq.Params, jq.Params, Draws]:
+    """(params, in_axes, draws) of one chunk's runs: its sample indices, padded to ``size`` with the
+    last one, times the variants (sample-major), on the host; ``draws`` are the padded samples'."""
     config = sampler.config
     draws = sampler.draw(np.concatenate([indices, np.full(size - len(indices), indices[-1])]))
     leaves, batched = (
@@ -100,7 +100,7 @@ def batch(sampler: Sampler, indices: np.ndarray, size: int) -> tuple[jq.Params, 
     )
     axes = [0 if b else None for b in batched]
     leaves, axes = variants.expand(leaves, axes, sampler.names, config.variants, size)
-    return jax.tree.unflatten(sampler.treedef, leaves), jax.tree.unflatten(sampler.treedef, axes)
+    return jax.tree.unflatten(sampler.treedef, leaves), jax.tree.unflatten(sampler.treedef, axes), draws
 
 
 def evaluate(params: jq.Params, in_axes: jq.Params, horizon: jq.Horizon) -> tuple[dict[str, np.ndarray], float]:
@@ -111,12 +111,14 @@ def evaluate(params: jq.Params, in_axes: jq.Params, horizon: jq.Horizon) -> tupl
     return values, time.perf_counter() - start
 
 
-def columns(sampler: Sampler, indices: np.ndarray, values: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The result columns of one chunk: one row per sample and variant, sample-major."""
+def columns(
+    sampler: Sampler, indices: np.ndarray, draws: Draws, values: dict[str, np.ndarray]
+) -> dict[str, np.ndarray]:
+    """The result columns of one chunk (its ``draws`` from :func:`batch`, padding included): one
+    row per sample and variant, sample-major."""
     n, n_variants = len(indices), len(sampler.config.variants)
-    sampled = sampler.columns(sampler.draw(indices))
     out = {"sample": np.repeat(indices, n_variants), "variant": np.tile(np.asarray(sampler.config.variants), n)}
-    out |= {name: np.repeat(v, n_variants) for name, v in sampled.items()}
+    out |= {name: np.repeat(v[:n], n_variants) for name, v in sampler.columns(draws).items()}
     return out | {name: v[: n * n_variants] for name, v in values.items()}
 
 
@@ -186,9 +188,9 @@ def run_sweep(
         file=sys.stderr,
     )  # fmt: skip
     finished = count - len(todo)
-    in_flight: tuple[int, np.ndarray, Future] | None = None
+    in_flight: tuple[int, np.ndarray, Draws, Future] | None = None
 
-    def write(chunk: int, indices: np.ndarray, future: Future) -> None:
+    def write(chunk: int, indices: np.ndarray, draws: Draws, future: Future) -> None:
         nonlocal finished
         values, wall = future.result()
         meta = {
@@ -196,7 +198,7 @@ def run_sweep(
             "runs": len(indices) * runs_per_sample, "steps": steps, "devices": len(devices),
             "platform": devices[0].platform, "process": jax.process_index(),
         }  # fmt: skip
-        storage.write_chunk(out, chunk, columns(sampler, indices, values), meta)
+        storage.write_chunk(out, chunk, columns(sampler, indices, draws, values), meta)
         finished += 1
         bar.set_postfix_str(f"{size * runs_per_sample * steps / wall:.3g} sample-steps/s", refresh=False)
         bar.update(len(indices))
@@ -209,10 +211,11 @@ def run_sweep(
                 if stop.requested:
                     break
                 indices = planned[chunk]
-                future = worker.submit(evaluate, *batch(sampler, indices, size), config.horizon)
+                params, in_axes, draws = batch(sampler, indices, size)
+                future = worker.submit(evaluate, params, in_axes, config.horizon)
                 if in_flight is not None:
                     write(*in_flight)
-                in_flight = (chunk, indices, future)
+                in_flight = (chunk, indices, draws, future)
             if in_flight is not None:
                 write(*in_flight)
                 in_flight = None
