@@ -70,6 +70,8 @@ SIZE = sum(int(np.prod(s)) for s in SHAPES.values())
          values=[0.0] * (SIZE - 1) + [4.0], seed=0)  # fmt: skip
 @example(D=[0.0] * 6, part_max=[[0.0] * 6] * 3 + [[0.0] * 5 + [2.2250738585072014e-308]],
          values=[0.0] * (SIZE - 2) + [3.0, 0.0], seed=0)  # fmt: skip
+@example(D=[0.0] * 6, part_max=[[0.0] * 6] * 2 + [[0.0] * 3 + [2.2250738585072014e-308, 0.0, 0.0], [0.0] * 6],
+         values=[0.0] * 36 + [1.0, 1.0] + [0.0] * (SIZE - 38), seed=0)  # fmt: skip
 def test_projection_is_feasible_idempotent_and_nearest(D, part_max, values, seed):
     b = _bounds(D, part_max)
     z = _coordinates(values)

@@ -120,7 +120,14 @@ def _shrink(z: Coordinates, b: Bounds, mu: jax.Array) -> Coordinates:
 
 def project(z: Coordinates, b: Bounds) -> Coordinates:
     """Euclidean projection onto the family (box and g_i <= D_i, phases wrapped): the
-    multiplier mu_i of g_i <= D_i is found by bisection, keeping the feasible end."""
+    multiplier mu_i of g_i <= D_i is found by bisection, keeping the feasible end. Each
+    channel's bounds are first divided by its largest part bound (the set is the same), so the
+    multiplier's bracket stays finite and reaches every threshold even for a bound near the
+    smallest float."""
+    scale = jnp.maximum(jnp.maximum(b.offset_max, b.step_amp_max), jnp.maximum(b.sin_amp_max, b.pwc_max))
+    scale = jnp.where(scale > 0, scale, 1.0)
+    b = replace(b, D=b.D / scale, offset_max=b.offset_max / scale, step_amp_max=b.step_amp_max / scale,
+                sin_amp_max=b.sin_amp_max / scale, pwc_max=b.pwc_max / scale)  # fmt: skip
     phase = jnp.mod(z.sin_phase, 1.0)  # can round to 1.0 just below a whole number
     z = replace(
         z,
