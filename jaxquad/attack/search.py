@@ -27,7 +27,7 @@ from tqdm.auto import trange
 from jaxquad._pytree import replace
 from jaxquad.attack.family import Bounds, Coordinates, project, sample, to_disturbance
 from jaxquad.model.params import Params
-from jaxquad.sim.compiled import simulate_batch
+from jaxquad.sim.compiled import replicated, simulate_batch
 from jaxquad.sim.metrics import Metrics
 from jaxquad.sim.rollout import Horizon
 
@@ -135,8 +135,8 @@ def gradient_ascent(
 ) -> Result:
     """Projected gradient ascent of ``surrogate`` from ``restarts`` random members at once;
     ``steps`` gradient evaluations per restart (the last one is not followed by a step)."""
-    x = _draw(key, restarts, bounds)
-    state = optax.adam(learning_rate).init(x)
+    x = replicated(_draw(key, restarts, bounds))  # placed as every later iterate: one program
+    state = replicated(optax.adam(learning_rate).init(x))
     compile_s = _compile(_value_and_grad, x, params, bounds, horizon=horizon, surrogate=surrogate)
     compile_s += _compile(_ascent_step, x, x, state, bounds, learning_rate=learning_rate)
     tracker = _Tracker()
@@ -147,7 +147,7 @@ def gradient_ascent(
         tracker.add(x, m, surrogate)
         bar.set_postfix(pos_ultimate=f"{tracker.value:.4g}")
         if step < steps - 1:
-            x, state = _ascent_step(x, grads, state, bounds, learning_rate=learning_rate)
+            x, state = replicated(_ascent_step(x, grads, state, bounds, learning_rate=learning_rate))
     return tracker.result("gradient", restarts * steps, time.perf_counter() - start, compile_s)
 
 

@@ -206,6 +206,14 @@ def _sharded(params: Params, axes: tuple[int | None, ...], horizon: Horizon, tru
     return jax.tree.map(lambda x: x[:size], metrics)
 
 
+def replicated(tree: Any) -> Any:
+    """``tree`` placed whole on every local device, where a traced batch's shared results (a
+    gradient of shared parameters) live. A jitted program's signature includes where its
+    arguments are, so an optimiser's iterates fed back into one keep a single program only when
+    every iterate, the first (host arrays) included, is placed the same way."""
+    return jax.device_put(tree, NamedSharding(Mesh(np.asarray(jax.local_devices()), ("batch",)), PartitionSpec()))
+
+
 def _pad(x: jax.Array, total: int) -> jax.Array:
     """``x`` with its leading (batch) axis extended to ``total`` by copies of its last entry."""
     return (

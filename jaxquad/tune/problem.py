@@ -16,6 +16,7 @@ from jaxquad._pytree import get_path
 from jaxquad.io.gains_io import gains_from_dict, load_gains
 from jaxquad.model.params import Gains, Params
 from jaxquad.sim import layout
+from jaxquad.sim.compiled import replicated
 from jaxquad.sim.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig
 from jaxquad.sweep.loading import load_config
@@ -104,7 +105,32 @@ def make_problem(config: TuneConfig) -> Problem:
         loss = partial(_loss, space, base, in_axes, weights, horizon, config.cvar)
         value_and_grad = jax.jit(jax.value_and_grad(partial(loss, truncate=config.truncate), has_aux=True))
         values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p)[0], in_axes=(0, None)))
+    value_and_grad, values = _replicated_raw(value_and_grad), _padded(_replicated_raw(values))
     return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
+
+
+def _replicated_raw(fn: Any) -> Any:
+    """``fn(raw, params)`` with ``raw`` placed on every device (:func:`replicated`), as the
+    gradient it returns and the iterates made from it are, so that the first call and the later
+    ones run one compiled program instead of two."""
+    return lambda raw, params: fn(replicated(raw), params)
+
+
+CANDIDATES = 8  # candidate stacks are padded to a multiple of this: one compiled program serves them all
+
+
+def _padded(values: Any) -> Any:
+    """``values(raws, params)`` on the stack ``raws`` padded with copies of its last candidate to
+    a multiple of ``CANDIDATES`` (a population, a batch of random sets, one iterate), so that a
+    tuning run compiles one forward program rather than one per stack size."""
+
+    def call(raws: Raw, params: Params) -> jax.Array:
+        n = int(np.shape(next(iter(raws.values())))[0])
+        total = -(-n // CANDIDATES) * CANDIDATES
+        pad = {k: jnp.concatenate([v, jnp.repeat(v[-1:], total - n, axis=0)]) for k, v in raws.items()}
+        return values(pad, params)[:n]
+
+    return call
 
 
 def smoothing_offsets(space: Space, base: Gains, size: int, smoothing: float, dtype: str) -> Raw:
