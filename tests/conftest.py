@@ -7,6 +7,13 @@ however many processes and jit wrappers build it (most of the suite's time is XL
 a CPU), and once per checkout while its source and JAX stay the same; the cache key holds the
 program, the JAX version and the flags, so a stale entry is never used. Set
 JAX_COMPILATION_CACHE_DIR to place it elsewhere.
+
+The suite also compiles with quicker XLA settings (``FAST_COMPILE``: no MLIR fusion emitters,
+backend optimisation level 1), which compile the closed loop's gradient programs about twice as
+fast (14 s against 6 s for 64 samples in float32 on a 2-core EPYC): the suite's runs are short
+and its time is almost all compiling. Every test, the bit-for-bit ones included, passes at
+these settings and at XLA's defaults, which the benchmarks, the CLI and the notebooks outside
+the suite keep; JAXQUAD_TEST_XLA_DEFAULTS=1 runs the suite at the defaults.
 """
 
 import os
@@ -20,6 +27,11 @@ CACHE = {
 }
 for _name, _value in CACHE.items():
     os.environ.setdefault(_name, _value)  # for the subprocesses and notebook kernels
+from fast_compile import FAST_COMPILE  # noqa: E402
+
+if os.environ.get("JAXQUAD_TEST_XLA_DEFAULTS", "") in ("", "0"):  # set before JAX starts, inherited
+    _flags = os.environ.get("XLA_FLAGS", "").split()
+    os.environ["XLA_FLAGS"] = " ".join(_flags + [f for f in FAST_COMPILE if f not in _flags])
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import jax.numpy as jnp
+from fast_compile import FAST_COMPILE
 
 import jaxquad as jq
 from jaxquad._pytree import replace
@@ -47,3 +53,29 @@ def hover_params(d: list[float] | None = None, adapt: float = 0.0) -> jq.Params:
         p, reference=ref, nominal=nominal, bounds=bounds, disturbance=dist,
         initial=replace(p.initial, p=target), switches=replace(p.switches, adapt=jnp.asarray(adapt, f64)),
     )  # fmt: skip
+
+
+def env_with_devices(devices: int | None, **extra: str) -> dict[str, str]:
+    """This process's environment for a subprocess, with XLA told to make ``devices`` CPU devices
+    (None: the count left to the subprocess), the suite's other XLA flags (conftest.py) kept."""
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]
+    if devices is not None:
+        flags.append(f"--xla_force_host_platform_device_count={devices}")
+    return {**os.environ, "XLA_FLAGS": " ".join(flags), **extra}
+
+
+def float32_metrics_at_xla_defaults(preset: str, scenario: str) -> dict[str, object]:
+    """The float32 metrics of one default run (``jq.simulate_metrics``) computed in a process of
+    their own at XLA's default settings and without 64-bit mode, as a user's float32 run is:
+    rounding-sensitive figures (a chattering clip's sat_fraction) are those of that program,
+    not of the suite's quicker compile (conftest.py)."""
+    code = (
+        "import dataclasses, json, sys, jaxquad as jq\n"
+        "m = jq.simulate_metrics(jq.make(sys.argv[1], sys.argv[2], 'float32'))\n"
+        "print(json.dumps({f.name: getattr(m, f.name).tolist() for f in dataclasses.fields(m)}))\n"
+    )
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if f not in FAST_COMPILE]
+    env = {**os.environ, "XLA_FLAGS": " ".join(flags), "JAX_ENABLE_X64": "0"}
+    done = subprocess.run([sys.executable, "-c", code, preset, scenario], env=env, capture_output=True, text=True,
+                          check=True, timeout=600)  # fmt: skip
+    return json.loads(done.stdout.splitlines()[-1])

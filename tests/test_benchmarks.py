@@ -2,12 +2,12 @@
 few samples), so none can rot; the numbers at that size mean nothing and no timing is checked.
 Each script is a group of its own (conftest.py), so the pytest-xdist workers share them out."""
 
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from helpers import env_with_devices
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKED = ["attack_vs_random", "compare", "compile_times", "gradient_cost", "roofline", "throughput", "tune_adaptation",
@@ -15,7 +15,6 @@ SMOKED = ["attack_vs_random", "compare", "compile_times", "gradient_cost", "roof
 # One CPU device: on a CPU each device compiles its own copy of a program (the cache key holds the
 # device), which doubles the compile time of a smoke run; several devices are exercised by
 # test_sweep_cli.py (4), test_gradients.py (2), test_distributed.py (2 processes) and the notebooks.
-ONE_DEVICE = "--xla_force_host_platform_device_count=1"
 
 
 def test_every_benchmark_script_is_run_here():
@@ -28,7 +27,7 @@ def test_every_benchmark_script_is_run_here():
 def test_benchmark_runs_at_a_tiny_size(name, tmp_path):
     run = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), "--smoke"],
-        cwd=ROOT, env={**os.environ, "TMPDIR": str(tmp_path), "XLA_FLAGS": ONE_DEVICE}, capture_output=True, text=True,
+        cwd=ROOT, env=env_with_devices(1, TMPDIR=str(tmp_path)), capture_output=True, text=True,
         timeout=900,
     )  # fmt: skip
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-4000:]

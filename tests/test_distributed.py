@@ -2,7 +2,6 @@
 gloo collectives, one CPU device each): the table is exactly the single-process one, and after
 one process is killed mid-sweep the finished chunks are intact and ``--resume`` completes it."""
 
-import os
 import signal
 import socket
 import subprocess
@@ -11,9 +10,9 @@ import time
 
 import pyarrow.parquet as pq
 import pytest
+from helpers import env_with_devices
 
-from jaxquad.sweep import load_config, storage
-from jaxquad.sweep.runner import run_sweep
+from jaxquad.sweep import storage
 
 CONFIG = """
 name = "dist"
@@ -50,9 +49,8 @@ def _start(folder, out: str, *extra: str) -> list[subprocess.Popen]:
     port = _port()
     procs = []
     for rank in range(2):
-        env = {**os.environ, "JAX_COORDINATOR_ADDRESS": f"localhost:{port}", "JAX_NUM_PROCESSES": "2",
-               "JAX_PROCESS_ID": str(rank), "JAX_COMPILATION_CACHE_DIR": str(folder / "cache")}  # fmt: skip
-        env.pop("XLA_FLAGS", None)
+        env = env_with_devices(None, JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES="2",
+                               JAX_PROCESS_ID=str(rank), JAX_COMPILATION_CACHE_DIR=str(folder / "cache"))  # fmt: skip
         command = [sys.executable, "-m", "jaxquad", "sweep", "sweep.toml", "--out", out, "--distributed",
                    "--devices", "1", "--no-plots", "--no-progress", *extra]  # fmt: skip
         procs.append(subprocess.Popen(command, cwd=folder, env=env, stderr=subprocess.PIPE, text=True))
@@ -63,7 +61,9 @@ def _start(folder, out: str, *extra: str) -> list[subprocess.Popen]:
 def folder(tmp_path_factory):
     folder = tmp_path_factory.mktemp("dist")
     (folder / "sweep.toml").write_text(CONFIG)
-    run_sweep(load_config(folder / "sweep.toml"), folder / "single", progress=False)
+    command = [sys.executable, "-m", "jaxquad", "sweep", "sweep.toml", "--out", "single", "--no-plots", "--no-progress"]
+    env = env_with_devices(None, JAX_COMPILATION_CACHE_DIR=str(folder / "cache"))  # as the two processes: no x64
+    subprocess.run(command, cwd=folder, env=env, check=True, capture_output=True, timeout=600)
     return folder
 
 

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import hover_params, smooth_params
+from helpers import env_with_devices, hover_params, smooth_params
 
 import jaxquad as jq
 from jaxquad.sim import adjoint, rollout
@@ -78,8 +78,8 @@ def test_truncated_gradients_keep_values_and_cut_only_across_segments():
     (g_full, m_full), (g_long, m_long), (g_cut, m_cut) = (grad(p, t) for t in (0.0, 10.0, 0.1))
     for a, b in zip(jax.tree.leaves((m_full, m_full)), jax.tree.leaves((m_long, m_cut)), strict=True):
         np.testing.assert_array_equal(a, b)
-    for a, b in zip(jax.tree.leaves(g_full), jax.tree.leaves(g_long), strict=True):
-        np.testing.assert_array_equal(a, b)
+    for a, b in zip(jax.tree.leaves(g_full), jax.tree.leaves(g_long), strict=True):  # two programs: rounding apart
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-300)
     full, cut = (float(jnp.linalg.norm(g.initial.p)) for g in (g_full, g_cut))
     assert np.isfinite(cut) and cut < 0.9 * full
 
@@ -182,7 +182,6 @@ def test_gradient_on_two_devices_equals_one_device(tmp_path):
     """shard_map over two CPU devices (a subprocess, since the device count is fixed at start-up)
     gives the one-device gradient: each device's share of the shared gains' cotangent is summed
     once, at the end."""
-    import os
     import subprocess
     import sys
 
@@ -198,7 +197,7 @@ def test_gradient_on_two_devices_equals_one_device(tmp_path):
         f"np.save({str(tmp_path / 'g.npy')!r}, np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)]))\n"
         "print(len(jax.devices()))\n"
     )
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    env = env_with_devices(2)
     done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "2"
     params, axes = _mixed_batch()

@@ -4,6 +4,7 @@ float32 against float64."""
 import jax
 import numpy as np
 import pytest
+from helpers import float32_metrics_at_xla_defaults
 
 import jaxquad as jq
 from jaxquad.sim import metrics
@@ -78,10 +79,10 @@ def test_float32_agrees_with_float64_within_one_percent(scenario, runs):
     chatters, so rounding decides some of them: float32 alone moves it by 1.1 % of its value
     (the reference rollout), the fast path's polynomials by 1.9 %; it gets 0.02 absolute."""
     m64 = runs[("default", scenario)][1]
-    m32 = jq.simulate_metrics(jq.make("default", scenario, "float32"))
-    assert m32.pos_rmse.dtype == np.float32
+    m32 = float32_metrics_at_xla_defaults("default", scenario)  # as a user's float32 run compiles
     for name in ("pos_rmse", "yaw_rmse", "pos_ultimate", "yaw_ultimate", "pos_max", "sat_fraction", "V_max", "C"):
-        a, b = float(getattr(m32, name)), float(getattr(m64, name))
+        a, b = m32[name], float(getattr(m64, name))
         assert abs(a - b) <= (0.02 if name == "sat_fraction" else max(0.01 * abs(b), 1e-5)), (name, a, b)
-    assert bool(m32.success) == bool(m64.success)
-    assert jax.tree.structure(m32) == jax.tree.structure(m64)
+    assert bool(m32["success"]) == bool(m64.success)
+    one = jq.simulate_metrics(jq.make("default", scenario, "float32"), jq.Horizon(0.01, 1e-3))
+    assert one.pos_rmse.dtype == np.float32 and jax.tree.structure(one) == jax.tree.structure(m64)

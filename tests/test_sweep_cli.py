@@ -3,7 +3,6 @@ chunks of 3 gives the table of one device in chunks of 7 bit for bit, and a run 
 Ctrl-C (SIGINT) or ``kill -9`` and resumed ends with exactly the table of an uninterrupted run.
 The subprocesses share a persistent compilation cache, so only the first compiles."""
 
-import os
 import signal
 import subprocess
 import sys
@@ -12,6 +11,7 @@ import time
 import jax
 import pyarrow.parquet as pq
 import pytest
+from helpers import env_with_devices
 
 from jaxquad.sweep import load_config, storage
 from jaxquad.sweep.runner import run_sweep
@@ -56,12 +56,9 @@ def workdir(tmp_path_factory):
 
 
 def _env(workdir):
-    return {
-        **os.environ,
-        "XLA_FLAGS": "--xla_force_host_platform_device_count=4",
-        "JAX_COMPILATION_CACHE_DIR": str(workdir / "jax_cache"),
-        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-    }
+    return env_with_devices(
+        4, JAX_COMPILATION_CACHE_DIR=str(workdir / "jax_cache"), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"
+    )
 
 
 def _sweep(workdir, *args):
