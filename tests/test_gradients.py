@@ -125,6 +125,9 @@ def _mixed_batch(dtype: str = "float64"):
     return jq.stack(samples)
 
 
+BATCH = jq.Horizon(1.0, 1e-3)  # the horizon of the batch-gradient tests, which share one compiled program
+
+
 def _batch_cost(params, axes, horizon, fast: bool):
     """The mean tuning-style cost of a batch, through jq.simulate_batch (the adjoint) or through the
     plain scan with JAX's reverse mode (``fast=False``)."""
@@ -144,7 +147,7 @@ def test_batch_gradient_equals_reverse_mode_for_shared_and_per_sample_leaves():
     """d/d(every leaf): the shared gains and reference, the per-sample mass, inertia and
     disturbance amplitudes, in float64 over 1 s of both scenarios."""
     params, axes = _mixed_batch()
-    horizon = jq.Horizon(1.0, 1e-3)
+    horizon = BATCH
     fast = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=horizon, fast=True)))(params)
     plain = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=horizon, fast=False)))(params)
     assert float(jnp.abs(fast.plant.J).sum()) > 0 and float(jnp.abs(fast.gains.attitude.c).sum()) > 0
@@ -193,7 +196,7 @@ def test_gradient_on_two_devices_equals_one_device(tmp_path):
         "import test_gradients as t, jaxquad as jq\n"
         "from functools import partial\n"
         "params, axes = t._mixed_batch()\n"
-        "g = jax.jit(jax.grad(partial(t._batch_cost, axes=axes, horizon=jq.Horizon(0.3, 1e-3), fast=True)))(params)\n"
+        "g = jax.jit(jax.grad(partial(t._batch_cost, axes=axes, horizon=t.BATCH, fast=True)))(params)\n"
         f"np.save({str(tmp_path / 'g.npy')!r}, np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)]))\n"
         "print(len(jax.devices()))\n"
     )
@@ -201,6 +204,7 @@ def test_gradient_on_two_devices_equals_one_device(tmp_path):
     done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "2"
     params, axes = _mixed_batch()
-    g = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=jq.Horizon(0.3, 1e-3), fast=True)))(params)
+    # the one-device program of test_batch_gradient_equals_reverse_mode_for_shared_and_per_sample_leaves
+    g = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=BATCH, fast=True)))(params)
     one = np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)])
     np.testing.assert_allclose(np.load(tmp_path / "g.npy"), one, rtol=1e-12, atol=1e-15)
