@@ -8,12 +8,14 @@ a CPU), and once per checkout while its source and JAX stay the same; the cache 
 program, the JAX version and the flags, so a stale entry is never used. Set
 JAX_COMPILATION_CACHE_DIR to place it elsewhere.
 
-The suite also compiles with quicker XLA settings (``FAST_COMPILE``: no MLIR fusion emitters,
-backend optimisation level 1), which compile the closed loop's gradient programs about twice as
-fast (14 s against 6 s for 64 samples in float32 on a 2-core EPYC): the suite's runs are short
-and its time is almost all compiling. Every test, the bit-for-bit ones included, passes at
-these settings and at XLA's defaults, which the benchmarks, the CLI and the notebooks outside
-the suite keep; JAXQUAD_TEST_XLA_DEFAULTS=1 runs the suite at the defaults.
+The suite also compiles with quicker XLA settings (tests/fast_compile.py: no MLIR fusion
+emitters, backend optimisation level 0), which compile the closed loop's programs three to four
+times faster (a 64-sample float32 gradient: 3.7 s against 14.1 s on a 2-core EPYC) and run them
+about twice as slowly: the suite's runs are short and its time is almost all compiling. The
+benchmarks, the CLI and the notebooks outside the suite keep XLA's defaults; bit-for-bit tests
+compare programs compiled alike, and the float32 rounding check runs a user's program at the
+defaults (helpers.float32_metrics_at_xla_defaults). JAXQUAD_TEST_XLA_DEFAULTS=1 runs the whole
+suite at the defaults.
 """
 
 import os

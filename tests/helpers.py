@@ -55,10 +55,13 @@ def hover_params(d: list[float] | None = None, adapt: float = 0.0) -> jq.Params:
     )  # fmt: skip
 
 
-def env_with_devices(devices: int | None, **extra: str) -> dict[str, str]:
+def env_with_devices(devices: int | None, xla_defaults: bool = False, **extra: str) -> dict[str, str]:
     """This process's environment for a subprocess, with XLA told to make ``devices`` CPU devices
-    (None: the count left to the subprocess), the suite's other XLA flags (conftest.py) kept."""
+    (None: the count left to the subprocess), the suite's other XLA flags (conftest.py) kept
+    unless ``xla_defaults``."""
     flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if "xla_force_host_platform_device_count" not in f]
+    if xla_defaults:
+        flags = [f for f in flags if f not in FAST_COMPILE]
     if devices is not None:
         flags.append(f"--xla_force_host_platform_device_count={devices}")
     return {**os.environ, "XLA_FLAGS": " ".join(flags), **extra}
@@ -74,8 +77,7 @@ def float32_metrics_at_xla_defaults(preset: str, scenario: str) -> dict[str, obj
         "m = jq.simulate_metrics(jq.make(sys.argv[1], sys.argv[2], 'float32'))\n"
         "print(json.dumps({f.name: getattr(m, f.name).tolist() for f in dataclasses.fields(m)}))\n"
     )
-    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if f not in FAST_COMPILE]
-    env = {**os.environ, "XLA_FLAGS": " ".join(flags), "JAX_ENABLE_X64": "0"}
+    env = env_with_devices(None, xla_defaults=True, JAX_ENABLE_X64="0")
     done = subprocess.run([sys.executable, "-c", code, preset, scenario], env=env, capture_output=True, text=True,
                           check=True, timeout=600)  # fmt: skip
     return json.loads(done.stdout.splitlines()[-1])

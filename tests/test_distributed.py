@@ -44,6 +44,11 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
+def _sweep(out: str, *extra: str) -> list[str]:
+    """The CLI command of the sweep into ``out``."""
+    return [sys.executable, "-m", "jaxquad", "sweep", "sweep.toml", "--out", out, "--no-plots", "--no-progress", *extra]
+
+
 def _start(folder, out: str, *extra: str) -> list[subprocess.Popen]:
     """Both processes of one distributed sweep."""
     port = _port()
@@ -51,8 +56,7 @@ def _start(folder, out: str, *extra: str) -> list[subprocess.Popen]:
     for rank in range(2):
         env = env_with_devices(None, JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES="2",
                                JAX_PROCESS_ID=str(rank), JAX_COMPILATION_CACHE_DIR=str(folder / "cache"))  # fmt: skip
-        command = [sys.executable, "-m", "jaxquad", "sweep", "sweep.toml", "--out", out, "--distributed",
-                   "--devices", "1", "--no-plots", "--no-progress", *extra]  # fmt: skip
+        command = _sweep(out, "--distributed", "--devices", "1", *extra)
         procs.append(subprocess.Popen(command, cwd=folder, env=env, stderr=subprocess.PIPE, text=True))
     return procs
 
@@ -61,9 +65,8 @@ def _start(folder, out: str, *extra: str) -> list[subprocess.Popen]:
 def folder(tmp_path_factory):
     folder = tmp_path_factory.mktemp("dist")
     (folder / "sweep.toml").write_text(CONFIG)
-    command = [sys.executable, "-m", "jaxquad", "sweep", "sweep.toml", "--out", "single", "--no-plots", "--no-progress"]
     env = env_with_devices(None, JAX_COMPILATION_CACHE_DIR=str(folder / "cache"))  # as the two processes: no x64
-    subprocess.run(command, cwd=folder, env=env, check=True, capture_output=True, timeout=600)
+    subprocess.run(_sweep("single"), cwd=folder, env=env, check=True, capture_output=True, timeout=600)
     return folder
 
 

@@ -126,8 +126,7 @@ def project(z: Coordinates, b: Bounds) -> Coordinates:
     smallest float."""
     scale = jnp.maximum(jnp.maximum(b.offset_max, b.step_amp_max), jnp.maximum(b.sin_amp_max, b.pwc_max))
     scale = jnp.where(scale > 0, scale, 1.0)
-    b = replace(b, D=b.D / scale, offset_max=b.offset_max / scale, step_amp_max=b.step_amp_max / scale,
-                sin_amp_max=b.sin_amp_max / scale, pwc_max=b.pwc_max / scale)  # fmt: skip
+    b = replace(b, **{k: getattr(b, k) / scale for k in ("D", "offset_max", "step_amp_max", "sin_amp_max", "pwc_max")})
     phase = jnp.mod(z.sin_phase, 1.0)  # can round to 1.0 just below a whole number
     z = replace(
         z,

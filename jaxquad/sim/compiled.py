@@ -169,7 +169,7 @@ def _dispatched(
         return jax.tree.map(lambda x: x[:size], share(0))
     with ThreadPoolExecutor(len(devices)) as pool:
         shares = list(pool.map(share, range(len(devices))))
-    mesh = Mesh(np.asarray(devices), ("batch",))
+    mesh = _mesh(devices)
 
     def join(*parts: jax.Array) -> jax.Array:
         shape = (per * len(devices), *parts[0].shape[1:])
@@ -186,19 +186,19 @@ def _sharded(params: Params, axes: tuple[int | None, ...], horizon: Horizon, tru
     leaves, treedef, size = _batch_first(params, axes)
     if not jax.sharding.get_abstract_mesh().empty:
         blocks, block = split(size, 1)
-        leaves = [x if a is None else _pad(x, blocks * block) for x, a in zip(leaves, axes, strict=True)]
+        leaves = [x if a is None else pad_leading(x, blocks * block) for x, a in zip(leaves, axes, strict=True)]
         metrics = _local(leaves, treedef, axes, horizon, truncate, unroll, blocks, adjoint.MEMORY // blocks)
         return jax.tree.map(lambda x: x[:size], metrics)
     devices = jax.local_devices()
     blocks, block = split(size, len(devices))
     total = len(devices) * blocks * block
-    leaves = [x if a is None else _pad(x, total) for x, a in zip(leaves, axes, strict=True)]
+    leaves = [x if a is None else pad_leading(x, total) for x, a in zip(leaves, axes, strict=True)]
     memory = adjoint.MEMORY // (len(devices) * blocks)
 
     def local(*leaves: jax.Array) -> Metrics:
         return _local(list(leaves), treedef, axes, horizon, truncate, unroll, blocks, memory)
 
-    mesh = Mesh(np.asarray(devices), ("batch",))
+    mesh = _mesh(devices)
     specs = tuple(PartitionSpec() if a is None else PartitionSpec("batch") for a in axes)
     metrics = jax.shard_map(local, mesh=mesh, in_specs=specs, out_specs=PartitionSpec("batch"), check_vma=False)(
         *leaves
@@ -211,10 +211,15 @@ def replicated(tree: Any) -> Any:
     gradient of shared parameters) live. A jitted program's signature includes where its
     arguments are, so an optimiser's iterates fed back into one keep a single program only when
     every iterate, the first (host arrays) included, is placed the same way."""
-    return jax.device_put(tree, NamedSharding(Mesh(np.asarray(jax.local_devices()), ("batch",)), PartitionSpec()))
+    return jax.device_put(tree, NamedSharding(_mesh(jax.local_devices()), PartitionSpec()))
 
 
-def _pad(x: jax.Array, total: int) -> jax.Array:
+def _mesh(devices: list[Any]) -> Mesh:
+    """The one-axis ("batch") mesh of ``devices`` that batches are split over."""
+    return Mesh(np.asarray(devices), ("batch",))
+
+
+def pad_leading(x: jax.Array, total: int) -> jax.Array:
     """``x`` with its leading (batch) axis extended to ``total`` by copies of its last entry."""
     return (
         jnp.concatenate([x, jnp.broadcast_to(x[-1:], (total - x.shape[0], *x.shape[1:]))]) if total > x.shape[0] else x

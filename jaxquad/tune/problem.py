@@ -16,7 +16,7 @@ from jaxquad._pytree import get_path
 from jaxquad.io.gains_io import gains_from_dict, load_gains
 from jaxquad.model.params import Gains, Params
 from jaxquad.sim import layout
-from jaxquad.sim.compiled import replicated
+from jaxquad.sim.compiled import pad_leading, replicated
 from jaxquad.sim.rollout import Horizon
 from jaxquad.sweep.config import SweepConfig
 from jaxquad.sweep.loading import load_config
@@ -127,8 +127,7 @@ def _padded(values: Any) -> Any:
     def call(raws: Raw, params: Params) -> jax.Array:
         n = int(np.shape(next(iter(raws.values())))[0])
         total = -(-n // CANDIDATES) * CANDIDATES
-        pad = {k: jnp.concatenate([v, jnp.repeat(v[-1:], total - n, axis=0)]) for k, v in raws.items()}
-        return values(pad, params)[:n]
+        return values({k: pad_leading(v, total) for k, v in raws.items()}, params)[:n]
 
     return call
 
