@@ -36,6 +36,11 @@ def exact() -> Iterator[None]:
         _exact = previous
 
 
+def is_exact() -> bool:
+    """Whether :func:`exact` is in effect (a trace-time setting: part of a jitted caller's key)."""
+    return _exact
+
+
 _TWO_OVER_PI = 0.63661977236758134
 # pi/2 in three parts, each product n * part exact for the |n| this model meets (Cody-Waite).
 _HALF_PI = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)

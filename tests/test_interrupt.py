@@ -3,6 +3,7 @@ place (right after the package is imported), while tracing and while XLA compile
 KeyboardInterrupt used to end in a segfault (exit code 139) or be swallowed by JAX's
 garbage-collection hook. Subprocesses, since a signal is what is tested."""
 
+import json
 import os
 import signal
 import subprocess
@@ -14,7 +15,8 @@ import pytest
 
 @pytest.mark.parametrize("after_s", [4.0, 8.0])
 def test_ctrl_c_exits_130_with_one_line(tmp_path, after_s):
-    """SIGINT after 4 s and 8 s (building, tracing or compiling the 0.2 s horizon)."""
+    """SIGINT after 4 s and 8 s (building, tracing or compiling the 0.2 s horizon, or, on a fast
+    machine, writing the figures: metrics.json is then already written, and whole)."""
     env = dict(os.environ, JAXQUAD_LOG_DIR=str(tmp_path / "logs"))
     # SIGINT restored first: a shell starts background jobs with it ignored, which jaxquad respects
     restore = "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
@@ -28,4 +30,5 @@ def test_ctrl_c_exits_130_with_one_line(tmp_path, after_s):
     _, err = run.communicate(timeout=60)
     assert run.returncode == 130, err
     assert err.count("\n") == 1 and err.startswith("jaxquad simulate: interrupted"), err
-    assert not (tmp_path / "run" / "metrics.json").exists()
+    written = tmp_path / "run" / "metrics.json"
+    assert not written.exists() or "pos_rmse" in json.loads(written.read_text())
