@@ -92,8 +92,17 @@ class _Flat:
 
 def _flat(params: Params, batch: tuple[int, ...]) -> _Flat:
     """The flat layout of the state for these parameters and trailing batch axes."""
-    leaves, treedef = jax.tree.flatten(jax.eval_shape(partial(closed_loop.init, batch=batch), params))
-    return _Flat(treedef, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
+    leaves, treedef = jax.tree.flatten(params)
+    return _flat_of_shapes(treedef, tuple(jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves), batch)
+
+
+@functools.cache
+def _flat_of_shapes(treedef: jax.tree_util.PyTreeDef, shapes: tuple, batch: tuple[int, ...]) -> _Flat:
+    """:func:`_flat` of the parameters' shapes, computed once per shape (a program asks for it at
+    every step it traces, and each answer traces ``closed_loop.init``)."""
+    params = jax.tree.unflatten(treedef, shapes)
+    leaves, state_def = jax.tree.flatten(jax.eval_shape(partial(closed_loop.init, batch=batch), params))
+    return _Flat(state_def, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
 
 
 def _field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]:
