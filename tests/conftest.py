@@ -16,6 +16,12 @@ benchmarks, the CLI and the notebooks outside the suite keep XLA's defaults; bit
 compare programs compiled alike, and the float32 rounding check runs a user's program at the
 defaults (helpers.float32_metrics_at_xla_defaults). JAXQUAD_TEST_XLA_DEFAULTS=1 runs the whole
 suite at the defaults.
+
+Every process of the suite runs on one CPU device unless its test asks for more
+(helpers.env_with_devices): on a CPU each device compiles its own copy of a program, so the
+command line's one device per core would double the compile time of every CLI test and
+notebook. Several devices are tested on purpose: test_sweep_cli.py (4), test_gradients.py (2)
+and test_distributed.py (2 processes, the command line's own count).
 """
 
 import os
@@ -31,9 +37,12 @@ for _name, _value in CACHE.items():
     os.environ.setdefault(_name, _value)  # for the subprocesses and notebook kernels
 from fast_compile import FAST_COMPILE  # noqa: E402
 
-if os.environ.get("JAXQUAD_TEST_XLA_DEFAULTS", "") in ("", "0"):  # set before JAX starts, inherited
-    _flags = os.environ.get("XLA_FLAGS", "").split()
-    os.environ["XLA_FLAGS"] = " ".join(_flags + [f for f in FAST_COMPILE if f not in _flags])
+_flags = os.environ.get("XLA_FLAGS", "").split()  # set before JAX starts, inherited
+if os.environ.get("JAXQUAD_TEST_XLA_DEFAULTS", "") in ("", "0"):
+    _flags += [f for f in FAST_COMPILE if f not in _flags]
+if not any("xla_force_host_platform_device_count" in f for f in _flags):
+    _flags.append("--xla_force_host_platform_device_count=1")
+os.environ["XLA_FLAGS"] = " ".join(_flags)
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

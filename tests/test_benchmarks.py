@@ -12,9 +12,8 @@ from helpers import env_with_devices
 ROOT = Path(__file__).resolve().parents[1]
 SMOKED = ["attack_vs_random", "compare", "compile_times", "gradient_cost", "roofline", "throughput", "tune_adaptation",
           "tune_estimators", "tune_failures", "tune_landscape"]  # fmt: skip
-# One CPU device: on a CPU each device compiles its own copy of a program (the cache key holds the
-# device), which doubles the compile time of a smoke run; several devices are exercised by
-# test_sweep_cli.py (4), test_gradients.py (2), test_distributed.py (2 processes) and the notebooks.
+# One CPU device, as every process of the suite (conftest.py): on a CPU each device compiles its own
+# copy of a program, which would double the compile time of a smoke run.
 
 
 def test_every_benchmark_script_is_run_here():

@@ -52,11 +52,17 @@ def test_gradient_matches_central_differences_at_a_smooth_point(path, smooth_gra
     assert abs(grad - fd) <= 1e-5 * abs(fd), (grad, fd)
 
 
-@pytest.mark.parametrize("memory", [adjoint.MEMORY, 1])  # every carry stored; checkpoints every 40 steps
-def test_adjoint_gradient_equals_reverse_mode_through_the_scan(memory):
+@pytest.fixture(scope="module")
+def plain_gradient():
+    """Scenario A over 1 s and the gradient of its cost by JAX's reverse mode through the plain scan."""
     p = jq.make("default", "A")
+    return p, jax.jit(jax.grad(lambda q: _cost(q, jq.Horizon(1.0, 1e-3), rollout.plain_metrics_rollout)))(p)
+
+
+@pytest.mark.parametrize("memory", [adjoint.MEMORY, 1])  # every carry stored; checkpoints every 40 steps
+def test_adjoint_gradient_equals_reverse_mode_through_the_scan(memory, plain_gradient):
+    p, g_plain = plain_gradient
     horizon = jq.Horizon(1.0, 1e-3)
-    g_plain = jax.jit(jax.grad(lambda q: _cost(q, horizon, rollout.plain_metrics_rollout)))(p)
     adjoint_rollout = partial(rollout.metrics_rollout, adjoint_memory=memory)
     g_adjoint = jax.jit(jax.grad(lambda q: _cost(q, horizon, adjoint_rollout)))(p)
     for a, b in zip(jax.tree.leaves(g_plain), jax.tree.leaves(g_adjoint), strict=True):
