@@ -96,24 +96,32 @@ def make_problem(config: TuneConfig) -> Problem:
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
     horizon = sweep.horizon
     offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
-    bound = dict(space=space, base=base, in_axes=in_axes, weights=weights, horizon=horizon, offsets=offsets)
+    # The base gains, weights and offsets are call-time arguments, not constants of the programs:
+    # runs that differ only in their values (another start, other weights) share compiled programs.
+    values_in = {"base": base, "weights": weights, "offsets": offsets}
+    fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
     if config.sample_clip > 0 or config.smoothing > 0:
         options = dict(cvar=config.cvar, sample_clip=config.sample_clip, truncate=config.truncate)
-        value_and_grad = jax.jit(partial(_value_and_grad, **bound, **options))
-        values = jax.jit(jax.vmap(partial(_value, **bound, cvar=config.cvar), in_axes=(0, None)))
+        value_and_grad = jax.jit(lambda raw, p, v: _value_and_grad(raw, p, **fixed, **v, **options))
+        values = jax.jit(jax.vmap(lambda raw, p, v: _value(raw, p, **fixed, **v, cvar=config.cvar), (0, None, None)))
     else:  # shared gains: the same numbers, summed in the order that produced gains/robust_tuned.toml
-        loss = partial(_loss, space, base, in_axes, weights, horizon, config.cvar)
+
+        def loss(raw: Raw, p: Params, v: dict, truncate: float = 0.0):
+            return _loss(space, v["base"], in_axes, v["weights"], horizon, config.cvar, raw, p, truncate)
+
         value_and_grad = jax.jit(jax.value_and_grad(partial(loss, truncate=config.truncate), has_aux=True))
-        values = jax.jit(jax.vmap(lambda raw, p: loss(raw, p)[0], in_axes=(0, None)))
-    value_and_grad, values = _replicated_raw(value_and_grad), _padded(_replicated_raw(values))
+        values = jax.jit(jax.vmap(lambda raw, p, v: loss(raw, p, v)[0], in_axes=(0, None, None)))
+    value_and_grad, values = _replicated(value_and_grad, values_in), _padded(_replicated(values, values_in))
     return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
 
 
-def _replicated_raw(fn: Any) -> Any:
-    """``fn(raw, params)`` with ``raw`` placed on every device (:func:`replicated`), as the
-    gradient it returns and the iterates made from it are, so that the first call and the later
-    ones run one compiled program instead of two."""
-    return lambda raw, params: fn(replicated(raw), params)
+def _replicated(fn: Any, values_in: dict) -> Any:
+    """``fn(raw, params, values_in)`` as a function of (raw, params), with ``raw`` and
+    ``values_in`` placed on every device (:func:`replicated`), as the gradient it returns and
+    the iterates made from it are, so that the first call and the later ones run one compiled
+    program instead of two."""
+    placed = replicated(values_in)
+    return lambda raw, params: fn(replicated(raw), params, placed)
 
 
 CANDIDATES = 8  # candidate stacks are padded to a multiple of this: one compiled program serves them all
