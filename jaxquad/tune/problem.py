@@ -97,7 +97,8 @@ def make_problem(config: TuneConfig) -> Problem:
     horizon = sweep.horizon
     offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
     # The base gains, weights and offsets are call-time arguments, not constants of the programs:
-    # runs that differ only in their values (another start, other weights) share compiled programs.
+    # runs that differ only in their values (other weights; another start where the config sets
+    # the ranges, which are constants) share compiled programs through the persistent cache.
     values_in = {"base": base, "weights": weights, "offsets": offsets}
     fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
     if config.sample_clip > 0 or config.smoothing > 0:
