@@ -13,16 +13,21 @@ import time
 import pytest
 
 
-@pytest.mark.parametrize("after_s", [4.0, 8.0])
+@pytest.mark.parametrize("after_s", [0.5, 3.0])
 def test_ctrl_c_exits_130_with_one_line(tmp_path, after_s):
-    """SIGINT after 4 s and 8 s (building, tracing or compiling the 0.2 s horizon, or, on a fast
-    machine, writing the figures: metrics.json is then already written, and whole)."""
+    """SIGINT 0.5 s and 3 s after the handler is in place (building and tracing, or compiling the
+    0.2 s horizon; on a fast machine, writing the figures: metrics.json is then already written,
+    and whole). The process says on stdout when the handler is installed, so a slow start (JAX's
+    import under load) cannot move the signal before it."""
     env = dict(os.environ, JAXQUAD_LOG_DIR=str(tmp_path / "logs"))
     # SIGINT restored first: a shell starts background jobs with it ignored, which jaxquad respects
     restore = "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    restore += "import jaxquad.cli.interrupt as hook; install = hook.install; "
+    restore += "hook.install = lambda command: (install(command), print('installed', flush=True)); "
     restore += "sys.argv = ['jaxquad', *sys.argv[1:]]; runpy.run_module('jaxquad', run_name='__main__')"
     command = [sys.executable, "-c", restore, "simulate", "--scenario", "B", "--T", "0.2", "--out", "run"]
     run = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert run.stdout.readline().strip() == "installed"
     time.sleep(after_s)
     if run.poll() is not None:
         pytest.skip("the run ended before the signal")
