@@ -37,7 +37,8 @@ def exact() -> Iterator[None]:
 
 
 def is_exact() -> bool:
-    """Whether :func:`exact` is in effect (a trace-time setting: part of a jitted caller's key)."""
+    """Whether :func:`exact` is in effect. It is read at trace time and is not part of a jitted
+    function's cache key: a jitted caller whose trace depends on it takes it as a static argument."""
     return _exact
 
 

@@ -52,19 +52,21 @@ def test_gradient_matches_central_differences_at_a_smooth_point(path, smooth_gra
     assert abs(grad - fd) <= 1e-5 * abs(fd), (grad, fd)
 
 
+SCAN = jq.Horizon(1.0, 1e-3)  # the horizon of the adjoint-against-reverse-mode tests
+
+
 @pytest.fixture(scope="module")
 def plain_gradient():
-    """Scenario A over 1 s and the gradient of its cost by JAX's reverse mode through the plain scan."""
+    """Scenario A over SCAN and the gradient of its cost by JAX's reverse mode through the plain scan."""
     p = jq.make("default", "A")
-    return p, jax.jit(jax.grad(lambda q: _cost(q, jq.Horizon(1.0, 1e-3), rollout.plain_metrics_rollout)))(p)
+    return p, jax.jit(jax.grad(lambda q: _cost(q, SCAN, rollout.plain_metrics_rollout)))(p)
 
 
 @pytest.mark.parametrize("memory", [adjoint.MEMORY, 1])  # every carry stored; checkpoints every 40 steps
 def test_adjoint_gradient_equals_reverse_mode_through_the_scan(memory, plain_gradient):
     p, g_plain = plain_gradient
-    horizon = jq.Horizon(1.0, 1e-3)
     adjoint_rollout = partial(rollout.metrics_rollout, adjoint_memory=memory)
-    g_adjoint = jax.jit(jax.grad(lambda q: _cost(q, horizon, adjoint_rollout)))(p)
+    g_adjoint = jax.jit(jax.grad(lambda q: _cost(q, SCAN, adjoint_rollout)))(p)
     for a, b in zip(jax.tree.leaves(g_plain), jax.tree.leaves(g_adjoint), strict=True):
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-14)
 

@@ -107,8 +107,8 @@ def _flat_of_shapes(treedef: jax.tree_util.PyTreeDef, shapes: tuple, batch: tupl
 
 def _field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]:
     """``closed_loop.field`` as a jitted call: the four RK4 stages, the final sample and the
-    adjoint's recomputed step share one trace of it, so a program traces in about half the time
-    and a forward program compiles about a third faster, with the same numbers."""
+    adjoint's recomputed step share one trace of it (and one linearisation and transpose), so a
+    program traces in about half the time; XLA inlines the calls into the same compiled program."""
     return _jitted_field(state, exo, params, exact=_fastmath.is_exact())
 
 
