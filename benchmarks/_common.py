@@ -153,3 +153,34 @@ def table(headers: list[str], rows: list[list[Any]]) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + " --- |" * len(headers)]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
+
+
+FRESH_SEED_OFFSET = 2000  # fresh held-out samples: the sweeps' seeds + this (the tuner's report uses + 1000)
+
+
+def fresh_held_out(config, gain_sets: dict, n: int) -> dict[str, dict[str, dict]]:
+    """``gain_sets`` on ``n`` fresh samples per scenario of a tune config's train and validation
+    sweeps (seeds + FRESH_SEED_OFFSET: no training, guard or report sample among them), by
+    ``"<train|validation>/<scenario>"`` and gain set: success, its interval, mean pos_rmse, p95
+    pos_ultimate, mean sat_fraction."""
+    from jaxquad.sweep.loading import load_config
+    from jaxquad.tune import report
+
+    keys = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_ultimate_p95", "sat_fraction_mean")
+    out = {}
+    for label, sweep_path in (("train", config.train), ("validation", config.validation)):
+        sweep = load_config(config.resolve(sweep_path))
+        for scenario in ("A", "B"):
+            held = report.held_out(sweep, scenario, sweep.seed + FRESH_SEED_OFFSET)
+            evaluated = report.evaluate(gain_sets, held, n, config.dtype, False)
+            out[f"{label}/{scenario}"] = {name: {k: r[k] for k in keys} for name, r in evaluated.items()}
+    return out
+
+
+def fresh_table(fresh: dict[str, dict[str, dict]]) -> str:
+    """:func:`fresh_held_out`'s results as a markdown table."""
+    rows = [[key, name, f"{100 * r['success_rate']:.2f} %",
+             f"[{100 * r['success_ci95'][0]:.1f}, {100 * r['success_ci95'][1]:.1f}]",
+             f"{r['pos_rmse_mean']:.4f}", f"{1e3 * r['pos_ultimate_p95']:.3f}", f"{r['sat_fraction_mean']:.3f}"]
+            for key, sets in fresh.items() for name, r in sets.items()]  # fmt: skip
+    return table(["held out", "gains", "success", "95% CI", "pos_rmse mean (m)", "pos_ult p95 (mm)", "sat"], rows)

@@ -17,6 +17,15 @@ from jaxquad.model.adaptive_law import EstimateBounds
 from jaxquad.model.params import Nominal
 
 
+def tiny_sweep(seed: int = 3, T: float = 0.3, dtype: str = "float32") -> str:
+    """A small sweep config (TOML text): 8 samples of T s, scenario A, the mass sampled +-20 %."""
+    from jaxquad.io import toml_io
+
+    mass = {"name": "mass_scale", "path": "plant.m", "mode": "scale", "dist": "uniform", "low": 0.8, "high": 1.2}
+    return toml_io.dumps({"name": "tiny", "seed": seed, "n_samples": 8, "preset": "default", "dtype": dtype, "T": T,
+                          "dt": 1e-3, "chunk_size": 8, "variants": ["full"], "sample": [mass]})  # fmt: skip
+
+
 def smooth_params(dtype: str = "float64") -> jq.Params:
     """Scenario B started on its reference, with limits so wide that no saturation, cap or
     projection acts: the closed loop is a smooth ODE (for scipy, convergence and gradients)."""

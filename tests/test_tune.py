@@ -229,7 +229,8 @@ def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
     config_path = tmp_path / "tune.toml"
     (tmp_path / "train.toml").write_text(TRAIN.format(T=0.3))
     config_path.write_text(
-        'train = "train.toml"\nvalidation = "train.toml"\ndtype = "float64"\ntrain_samples = 2\nsteps = 2\n'
+        'method = "adam"\ntrain = "train.toml"\nvalidation = "train.toml"\ndtype = "float64"\n'
+        "train_samples = 2\nsteps = 2\n"
         'warmup = 0\nvalidation_samples = 2\nreport_samples = 2\n\n[tune]\n"attitude.c" = {}\n"position.gamma" = {}\n\n'
         "[baselines]\nbudget_factor = 2.0\ncma_population = 2\n"
     )

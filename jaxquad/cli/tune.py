@@ -1,6 +1,7 @@
-"""``jaxquad tune CONFIG --out DIR``: gradient tuning, the gradient-free baselines at
-``budget_factor`` times its rollouts, tuned gains files, report.json and figures
-(``jaxquad.tune.run``); prints the held-out comparison."""
+"""``jaxquad tune CONFIG --out DIR``: the config's tuner (the hybrid by default), min-max rounds
+with ``--adversarial``, the gradient-free baselines at ``budget_factor`` times its rollouts,
+tuned gains files, report.json and figures (``jaxquad.tune.run``); prints the held-out
+comparison."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ from pathlib import Path
 
 from jaxquad.cli import options
 
-SMOKE = {"steps": 1, "train_samples": 2, "validation_samples": 2, "report_samples": 2}
+SMOKE = {"steps": 1, "train_samples": 2, "validation_samples": 2, "report_samples": 2,
+         "hybrid": {"generations": 2, "patience": 1, "population": 4}}  # fmt: skip
+SMOKE_ADVERSARIAL = {"rounds": 2, "restarts": 2, "steps": 2, "generations": 2}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,6 +24,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="start again, replacing the run already in --out")
     parser.add_argument("--steps", type=options.positive, help="override the config's number of Adam steps")
     parser.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
+    parser.add_argument(
+        "--adversarial", action="store_true",
+        help="then min-max rounds against a growing pool of worst-case disturbances (the config's [adversarial], "
+        "or its defaults)",
+    )  # fmt: skip
     parser.add_argument("--report-samples", type=options.positive, help="override held-out samples per scenario")
     smoke = ", ".join(f"{k} {v}" for k, v in SMOKE.items())
     parser.add_argument("--smoke", action="store_true", help=f"a tiny run that checks the config runs: {smoke}")
@@ -34,6 +42,11 @@ def run(args: argparse.Namespace) -> int:
 
     given = (SMOKE if args.smoke else {}) | {"steps": args.steps, "report_samples": args.report_samples}
     config = tune.load_tune_config(args.config, {k: v for k, v in given.items() if v is not None})
+    if args.adversarial or (args.smoke and config.adversarial is not None):
+        adversarial = (config.adversarial or tune.AdversarialModel()).model_dump()
+        adversarial |= SMOKE_ADVERSARIAL if args.smoke else {}
+        config = tune.load_tune_config(args.config, {**{k: v for k, v in given.items() if v is not None},
+                                                      "adversarial": adversarial})  # fmt: skip
     options.enable_dtype(config.dtype)
     flags = dict(resume=args.resume, overwrite=args.overwrite, baselines=not args.no_baselines)
     result = tune.run(config, args.out, **flags, progress=not args.no_progress)
@@ -48,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         for name, r in results.items():
             print(f"  {name}: {tune.failure_line(r['failures'])}")
     for name, m in summary["methods"].items():
-        print(f"{name}: rollouts {m['rollouts']}, wall {m['wall_s']:.0f} s, objective {m['objective']:.5g}")
+        spent = f"rollouts {m['rollouts']:.0f}, " if "rollouts" in m else f"{len(m['rounds'])} rounds, "
+        print(f"{name}: {spent}wall {m['wall_s']:.0f} s, objective {m['objective']:.5g}")
     ran = summary["runtime"]
     print(f"on {ran['devices']} {ran['platform']} device(s)")
     return 0

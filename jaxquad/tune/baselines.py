@@ -16,15 +16,18 @@ from jaxquad.tune.problem import Problem, Raw
 from jaxquad.tune.space import broadcast_end
 
 
-def _stack(raws: list[Raw]) -> Raw:
+def stack(raws: list[Raw]) -> Raw:
+    """Raw gain sets stacked on a leading candidate axis."""
     return {k: jnp.stack([r[k] for r in raws]) for k in raws[0]}
 
 
-def _flat(problem: Problem, raw: Raw) -> np.ndarray:
+def flat(problem: Problem, raw: Raw) -> np.ndarray:
+    """The raw gains as one float64 vector (the space's paths in order)."""
     return np.concatenate([np.ravel(np.asarray(raw[p], np.float64)) for p in problem.space.paths])
 
 
-def _unflat(problem: Problem, x: np.ndarray) -> Raw:
+def unflat(problem: Problem, x: np.ndarray) -> Raw:
+    """The inverse of :func:`flat`, in the base gains' dtypes."""
     out, i = {}, 0
     for path in problem.space.paths:
         leaf = get_path(problem.base, path)
@@ -42,10 +45,13 @@ def _record(history: list[dict], values: np.ndarray, n: int, t0: float) -> None:
     })  # fmt: skip
 
 
-def random_search(problem: Problem, budget: int, factor: float, seed: int, batch: int = 8, progress: bool = True):
+def random_search(
+    problem: Problem, budget: int, factor: float, seed: int, batch: int = 8, progress: bool = True,
+    wall_s: float | None = None,
+):  # fmt: skip
     """Gain sets with every tuned gain times exp(U[-factor, factor]) around the base, clipped
-    into the ranges; evaluated ``batch`` at a time until ``budget`` rollouts are spent.
-    Returns (best raw, best objective, history)."""
+    into the ranges; evaluated ``batch`` at a time until ``budget`` rollouts are spent (or
+    ``wall_s`` seconds have passed). Returns (best raw, best objective, history)."""
     rng = np.random.default_rng(seed)
     n = problem.n_samples
     sets = max(1, budget // n)
@@ -62,31 +68,39 @@ def random_search(problem: Problem, budget: int, factor: float, seed: int, batch
                 value = np.clip(leaf * np.exp(rng.uniform(-factor, factor, leaf.shape)), lo, hi)
                 gains = set_path(gains, r.path, jnp.asarray(value, get_path(gains, r.path).dtype))
             candidates.append(problem.space.raw(gains))
-        values = np.asarray(problem.values(_stack(candidates), problem.params), np.float64)
+        values = np.asarray(problem.values(stack(candidates), problem.params), np.float64)
         values = np.where(np.isfinite(values), values, np.inf)
         if values.min() < best_value:
             best, best_value = candidates[int(values.argmin())], float(values.min())
         _record(history, values, n, t0)
+        if wall_s is not None and history[-1]["wall_s"] >= wall_s:
+            break
     return best, best_value, history
 
 
-def cma_es(problem: Problem, budget: int, sigma: float, population: int, seed: int, progress: bool = True):
+def cma_es(
+    problem: Problem, budget: int, sigma: float, population: int, seed: int, progress: bool = True,
+    wall_s: float | None = None,
+):  # fmt: skip
     """CMA-ES from the base gains' raw values with step ``sigma`` (raw units) until ``budget``
-    rollouts are spent. Returns (best raw, best objective, history)."""
+    rollouts are spent (or ``wall_s`` seconds have passed). Returns (best raw, best objective,
+    history)."""
     n = problem.n_samples
-    x0 = _flat(problem, problem.space.raw(problem.base))
+    x0 = flat(problem, problem.space.raw(problem.base))
     es = cma.CMAEvolutionStrategy(x0, sigma, {"popsize": population, "seed": seed + 1, "verbose": -9})
     history: list[dict] = []
-    best, best_value = _unflat(problem, x0), np.inf
+    best, best_value = unflat(problem, x0), np.inf
     t0 = time.perf_counter()
     generations = max(1, budget // (n * population))
     for _ in tqdm(range(generations), desc="CMA-ES", disable=not progress):
         xs = es.ask()
-        raws = [_unflat(problem, np.asarray(x)) for x in xs]
-        values = np.asarray(problem.values(_stack(raws), problem.params), np.float64)
+        raws = [unflat(problem, np.asarray(x)) for x in xs]
+        values = np.asarray(problem.values(stack(raws), problem.params), np.float64)
         values = np.where(np.isfinite(values), values, 1e30)
         es.tell(xs, values.tolist())
         if values.min() < best_value:
             best, best_value = raws[int(values.argmin())], float(values.min())
         _record(history, values, n, t0)
+        if wall_s is not None and history[-1]["wall_s"] >= wall_s:
+            break
     return best, best_value, history

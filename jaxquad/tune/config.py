@@ -6,8 +6,9 @@ range is a ``ValueError`` naming the key, before any compute.
     validation = "../sweeps/robust_wide.toml" # held out: another sweep config (its own seed)
     start = "../gains/start.toml"   # optional gains file to start from (default: the train sweep's gains, else Table 2)
     dtype = "float32"
+    method = "hybrid"         # CMA-ES with guarded gradient steps ([hybrid]); "adam": Adam alone
     train_samples = 64        # a fixed training set: sample indices 0..n-1 of `train`
-    steps = 60                # Adam steps
+    steps = 60                # Adam steps (method "adam"; the plain-gradient baseline of "hybrid")
     learning_rate = 0.05
     schedule = "cosine"       # or "constant"; warmup steps first
     warmup = 5
@@ -32,7 +33,30 @@ range is a ``ValueError`` naming the key, before any compute.
     "position.alpha" = {}
     "attitude.c" = { min = 1.0, max = 30.0 }
 
-    [baselines]               # gradient-free baselines at budget_factor x the gradient's rollouts
+    [hybrid]                  # jaxquad.tune.hybrid
+    generations = 40          # CMA-ES generations
+    population = 8
+    sigma = 0.5               # CMA-ES's first step (raw units)
+    patience = 3              # CMA-ES stalled this many generations: guarded gradient steps
+    max_steps = 8             # at most this many per phase, while the guard takes them
+    min_gain = 2e-3           # and each lowers the objective by at least this (relative)
+    line_steps = 7            # step sizes tried per gradient step
+    step = 1.0                # the first gradient step, in CMA-ES standard deviations
+    guard_samples = 64        # held-out samples that must confirm a step (default train_samples)
+    gradient_cost = 10.0      # a gradient counted as this many rollouts per sample in budgets
+    seed = 0
+
+    [adversarial]             # optional (or --adversarial): min-max rounds after the tuner
+    rounds = 4                # attack the gains, add the worst case to the pool, tune again
+    attack = "../attacks/default.toml"
+    scenario = "A"
+    restarts = 16             # the attack's search per round
+    steps = 20
+    weight = 1e-3             # of the pool's worst cost
+    generations = 8           # hybrid generations per round, CMA-ES step sigma
+    sigma = 0.2
+
+    [baselines]               # gradient-free baselines at budget_factor x the tuner's rollouts
     budget_factor = 3.0
     random_factor = 1.2       # random search: each gain times exp(U[-f, f]) around the base
     cma_sigma = 0.5           # CMA-ES in the raw space
@@ -90,6 +114,37 @@ class BaselinesModel(_Strict):
     cma_population: Annotated[int, pydantic.Field(ge=2)] = 8
 
 
+class HybridModel(_Strict):
+    """The hybrid tuner's settings (:mod:`jaxquad.tune.hybrid`)."""
+
+    generations: Count = 40
+    population: Annotated[int, pydantic.Field(ge=2)] = 8
+    sigma: Positive = 0.5  # CMA-ES's initial step, raw units
+    patience: Count = 3  # generations without improvement before a gradient phase (doubled after a refused one)
+    max_steps: Count = 8  # gradient steps per phase at most
+    min_gain: NonNegative = 2e-3  # a phase goes on while each step lowers the objective by this much (relative)
+    line_steps: Annotated[int, pydantic.Field(ge=1, le=7)] = 7  # step sizes tried (with the incumbent: 8 on the guard)
+    step: Positive = 1.0  # the first step, in CMA-ES standard deviations
+    guard_samples: Count | None = None  # held-out samples of the guard (default: train_samples, one program)
+    gradient_cost: Positive = 10.0  # rollouts per sample a gradient counts as in budgets
+    seed: Annotated[int, pydantic.Field(ge=0)] = 0  # CMA-ES's
+
+
+class AdversarialModel(_Strict):
+    """The min-max mode's settings (:mod:`jaxquad.tune.adversarial`)."""
+
+    rounds: Annotated[int, pydantic.Field(ge=2)] = 4  # attack, then tune: the pool's size at the end
+    attack: str = "../attacks/default.toml"  # the disturbance family and its bounds (relative to the config)
+    scenario: Literal["A", "B"] = "A"  # the nominal plant attacked
+    restarts: Count = 16
+    steps: Count = 20
+    learning_rate: Positive = 0.05
+    weight: NonNegative = 1e-3  # of the pool's worst cost against the Monte Carlo mean
+    generations: Count = 8  # hybrid generations per round
+    sigma: Positive = 0.2  # CMA-ES's step per round (raw units)
+    seed: Annotated[int, pydantic.Field(ge=0)] = 0
+
+
 class TuneConfig(_Strict):
     name: str = "tune"
     description: str = ""
@@ -97,6 +152,7 @@ class TuneConfig(_Strict):
     validation: str
     start: str | None = None
     dtype: Literal["float32", "float64"] = "float32"
+    method: Literal["hybrid", "adam"] = "hybrid"
     train_samples: Count = 64
     steps: Count = 60
     learning_rate: Positive = 0.05
@@ -115,6 +171,8 @@ class TuneConfig(_Strict):
     report_samples: Count = 1024
     weights: _WeightsModel = _WeightsModel()
     tune: dict[str, RangeModel]
+    hybrid: HybridModel = HybridModel()
+    adversarial: AdversarialModel | None = None
     baselines: BaselinesModel = BaselinesModel()
     base_dir: str = pydantic.Field(default=".", exclude=True)
 
@@ -132,6 +190,9 @@ class TuneConfig(_Strict):
     def _start_exists(self) -> TuneConfig:
         if self.start is not None and not self.resolve(self.start).is_file():
             raise ValueError(f"start = {self.start!r}: no such gains file ({self.resolve(self.start)})")
+        if self.adversarial is not None and not self.resolve(self.adversarial.attack).is_file():
+            attack = self.adversarial.attack
+            raise ValueError(f"adversarial.attack = {attack!r}: no such attack config ({self.resolve(attack)})")
         return self
 
     def resolve(self, relative: str) -> Path:

@@ -32,6 +32,8 @@ def input_files(config: TuneConfig) -> dict[str, Path]:
                 files[f"{role}.{key}"] = path.parent / data[key]
     if config.start is not None:
         files["start"] = config.resolve(config.start)
+    if config.adversarial is not None:
+        files["adversarial.attack"] = config.resolve(config.adversarial.attack)
     return files
 
 

@@ -1,5 +1,7 @@
-"""A tuning run from its config to its folder, as ``jaxquad tune`` runs it: the gradient tuner
-(:mod:`jaxquad.tune.train`), the gradient-free baselines at ``budget_factor`` times its rollouts
+"""A tuning run from its config to its folder, as ``jaxquad tune`` runs it: the config's
+method (the hybrid, :mod:`jaxquad.tune.hybrid`, or Adam alone, :mod:`jaxquad.tune.train`), the
+min-max rounds when the config has ``[adversarial]`` (:mod:`jaxquad.tune.adversarial`), the
+gradient-free baselines at ``budget_factor`` times the method's rollouts
 (:mod:`jaxquad.tune.baselines`), the tuned gains files, the held-out comparison
 (:mod:`jaxquad.tune.report`), report.json and the figures."""
 
@@ -18,8 +20,8 @@ from jaxquad.io.out_dir import check_out
 from jaxquad.model.params import Gains
 from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import check_samples
+from jaxquad.tune import adversarial, hybrid, inputs, report
 from jaxquad.tune import baselines as gradient_free
-from jaxquad.tune import inputs, report
 from jaxquad.tune.config import TuneConfig
 from jaxquad.tune.problem import Problem, make_problem, reference_gains
 from jaxquad.tune.train import CHECKPOINT, gradient_tune, read_meta
@@ -31,7 +33,8 @@ REPORT_KEYS = ("success_rate", "success_ci95", "pos_rmse_mean", "pos_rmse_p95", 
 @dataclasses.dataclass(frozen=True)
 class Result:
     """A finished tuning run: the training problem, the gain sets compared (``table2``, ``start``
-    when tuning began elsewhere, ``gradient`` and each baseline's best), the gradient's history,
+    when tuning began elsewhere, the method's: ``hybrid`` or ``gradient``, ``adversarial`` after
+    min-max rounds, and each baseline's best), the method's history,
     each method's best objective against rollouts, the held-out results per
     ``"<distribution>/<scenario>"`` and gain set (:func:`jaxquad.tune.report.evaluate`), and
     what report.json holds."""
@@ -96,8 +99,9 @@ def run(
     progress: bool = True,
 ) -> Result:
     """Tune ``config`` into ``out``: checkpoints (``resume`` continues them exactly, ``overwrite``
-    starts again), tuned_gains.toml (and random_search_gains.toml, cma_es_gains.toml with
-    ``baselines``), report.json and figures. Every input is checked before any compute."""
+    starts again), tuned_gains.toml (adversarial_gains.toml with ``[adversarial]``;
+    random_search_gains.toml, cma_es_gains.toml with ``baselines``), report.json and figures.
+    Every input is checked before any compute."""
     out = Path(out)
     config_hash, digests = check_resume(config, out, resume, overwrite)
     problem = make_problem(config)  # checks the ranges; compiles nothing yet
@@ -113,32 +117,54 @@ def run(
         ]
 
     start = time.perf_counter()
-    raw, final, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress, digests)
-    tuned = problem.space.gains(raw, problem.base)
-    command = f"jaxquad tune {config.name} ({config.train}, {config.steps} steps)"
-    save_gains(tuned, out / "tuned_gains.toml", header=f"gradient-tuned gains: {command}")
-    rollouts = [h["rollouts"] for h in history] + [history[-1]["rollouts"] + problem.n_samples]
-    curves = {"gradient (Adam)": (rollouts, _best_so_far([h["objective"] for h in history] + [final]))}
     gain_sets = {"table2": reference_gains(train_sweep, config.dtype)}
     if config.start is not None:  # started elsewhere: the reference and the start both in the report
         gain_sets["start"] = problem.base
-    gain_sets["gradient"] = tuned
-    methods = {"gradient": {"rollouts": history[-1]["rollouts"], "wall_s": history[-1]["wall_s"], "objective": final}}
+    if config.method == "hybrid":
+        name, label = "hybrid", "hybrid (CMA-ES + guarded gradient)"
+        checkpoint = hybrid.Checkpoint(out / CHECKPOINT, config_hash, digests)
+        raw, final, history = hybrid.tune(problem, hybrid.guard_problem(config), config.hybrid, progress,
+                                          checkpoint=checkpoint)  # fmt: skip
+        curves = {label: ([h["rollouts"] for h in history], [h["best_objective"] for h in history])}
+        taken = [h["taken"] for h in history if h["kind"] == "gradient"]
+        extra = {"gradient_steps": len(taken), "gradient_steps_taken": sum(taken)}
+        command = f"jaxquad tune {config.name} ({config.train}, hybrid, {config.hybrid.generations} generations)"
+    else:
+        name, label = "gradient", "gradient (Adam)"
+        raw, final, history = gradient_tune(problem, config, out, config_hash, resume, validate, progress, digests)
+        rollouts = [h["rollouts"] for h in history] + [history[-1]["rollouts"] + problem.n_samples]
+        curves = {label: (rollouts, _best_so_far([h["objective"] for h in history] + [final]))}
+        extra = {}
+        command = f"jaxquad tune {config.name} ({config.train}, {config.steps} Adam steps)"
+    tuned = problem.space.gains(raw, problem.base)
+    save_gains(tuned, out / "tuned_gains.toml", header=f"tuned gains: {command}")
+    gain_sets[name] = tuned
+    methods = {name: {"rollouts": history[-1]["rollouts"], "wall_s": history[-1]["wall_s"], "objective": final}
+               | extra}  # fmt: skip
+    if config.adversarial is not None:
+        adv_raw, adv_value, rounds, pool = adversarial.tune(problem, hybrid.guard_problem(config), config, raw,
+                                                            progress)  # fmt: skip
+        gain_sets["adversarial"] = problem.space.gains(adv_raw, problem.base)
+        header = f"min-max tuned gains: {command}, then {config.adversarial.rounds} attack rounds"
+        save_gains(gain_sets["adversarial"], out / "adversarial_gains.toml", header=header)
+        methods["adversarial"] = {"rounds": rounds, "objective": adv_value, "wall_s": rounds[-1]["wall_s"],
+                                  "pool": [adversarial.member_record(x) for x in pool]}  # fmt: skip
     if baselines:
         budget = int(config.baselines.budget_factor * history[-1]["rollouts"])
-        for name, search in (
+        for baseline, search in (
             ("random_search", lambda: gradient_free.random_search(problem, budget, config.baselines.random_factor, 0,
                                                                   progress=progress)),
             ("cma_es", lambda: gradient_free.cma_es(problem, budget, config.baselines.cma_sigma,
                                                     config.baselines.cma_population, 0, progress=progress)),
         ):  # fmt: skip
             best_raw, best_value, trace = search()
-            gain_sets[name] = problem.space.gains(best_raw, problem.base)
-            save_gains(gain_sets[name], out / f"{name}_gains.toml", header=f"best gains of {name}")
-            curves[name] = ([h["rollouts"] for h in trace], [h["best_objective"] for h in trace])
-            methods[name] = {"rollouts": trace[-1]["rollouts"], "wall_s": trace[-1]["wall_s"], "objective": best_value}
-            reached = [r for r, v in zip(*curves["gradient (Adam)"], strict=True) if v <= best_value]
-            methods["gradient"][f"rollouts_to_reach_{name}"] = reached[0] if reached else None
+            gain_sets[baseline] = problem.space.gains(best_raw, problem.base)
+            save_gains(gain_sets[baseline], out / f"{baseline}_gains.toml", header=f"best gains of {baseline}")
+            curves[baseline] = ([h["rollouts"] for h in trace], [h["best_objective"] for h in trace])
+            methods[baseline] = {"rollouts": trace[-1]["rollouts"], "wall_s": trace[-1]["wall_s"],
+                                 "objective": best_value}  # fmt: skip
+            reached = [r for r, v in zip(*curves[label], strict=True) if v <= best_value]
+            methods[name][f"rollouts_to_reach_{baseline}"] = reached[0] if reached else None
     held = {}
     for (label, scenario), sweep in report.held_out_sets(config).items():
         results = report.evaluate(gain_sets, sweep, config.report_samples, config.dtype, progress)
@@ -148,7 +174,8 @@ def run(
         fig = report.success_by_parameter(results, f"{label}, scenario {scenario}: held-out success")
         if fig is not None:
             fig.savefig(out / f"success_by_parameter_{label}_{scenario}.png", dpi=110, bbox_inches="tight")
-    report.learning_curve(history).savefig(out / "learning_curve.png", dpi=110, bbox_inches="tight")
+    curve = report.hybrid_curve(history) if name == "hybrid" else report.learning_curve(history)
+    curve.savefig(out / "learning_curve.png", dpi=110, bbox_inches="tight")
     report.objective_vs_rollouts(curves).savefig(out / "objective_vs_rollouts.png", dpi=110, bbox_inches="tight")
     summary = {
         "config": config.model_dump(mode="json"),

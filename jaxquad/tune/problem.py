@@ -44,7 +44,7 @@ class Problem:
 
     @property
     def n_samples(self) -> int:
-        return int(np.shape(jax.tree.leaves(self.params)[0])[0]) if self.batched else 1
+        return layout.batch_size(self.params, self.in_axes) if self.batched else 1
 
     @property
     def batched(self) -> bool:
@@ -94,26 +94,46 @@ def make_problem(config: TuneConfig) -> Problem:
     sampler = make_sampler(sweep, config.dtype)
     params, in_axes = sampler.params(sampler.draw(np.arange(config.train_samples)))
     weights = Weights(**{k: jnp.asarray(v, config.dtype) for k, v in config.weights.model_dump().items()})
-    horizon = sweep.horizon
-    offsets = smoothing_offsets(space, base, config.train_samples, config.smoothing, config.dtype)
+    options = dict(cvar=config.cvar, sample_clip=config.sample_clip, smoothing=config.smoothing,
+                   truncate=config.truncate)  # fmt: skip
+    return build_problem(space, base, params, in_axes, sweep.horizon, weights, **options)
+
+
+def build_problem(
+    space: Space,
+    base: Gains,
+    params: Params,
+    in_axes: Params,
+    horizon: Horizon,
+    weights: Weights,
+    *,
+    cvar: float = 0.0,
+    sample_clip: float = 0.0,
+    smoothing: float = 0.0,
+    truncate: float = 0.0,
+) -> Problem:
+    """The problem of tuning ``space`` from ``base`` on the batch ``params`` (``in_axes``):
+    its compiled objective and gradient (the options as in a tune config)."""
+    size = layout.batch_size(params, in_axes)
+    offsets = smoothing_offsets(space, base, size, smoothing, jnp.dtype(jax.tree.leaves(base)[0].dtype).name)
     # The base gains, weights and offsets are call-time arguments, not constants of the programs:
     # runs that differ only in their values (other weights; another start where the config sets
     # the ranges, which are constants) share compiled programs through the persistent cache.
     values_in = {"base": base, "weights": weights, "offsets": offsets}
     fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
-    if config.sample_clip > 0 or config.smoothing > 0:
-        options = dict(cvar=config.cvar, sample_clip=config.sample_clip, truncate=config.truncate)
+    if sample_clip > 0 or smoothing > 0:
+        options = dict(cvar=cvar, sample_clip=sample_clip, truncate=truncate)
         value_and_grad = jax.jit(lambda raw, p, v: _value_and_grad(raw, p, **fixed, **v, **options))
-        values = jax.jit(jax.vmap(lambda raw, p, v: _value(raw, p, **fixed, **v, cvar=config.cvar), (0, None, None)))
+        values = jax.jit(jax.vmap(lambda raw, p, v: _value(raw, p, **fixed, **v, cvar=cvar), (0, None, None)))
     else:  # shared gains: the same numbers, summed in the order that produced gains/robust_tuned.toml
 
         def loss(raw: Raw, p: Params, v: dict, truncate: float = 0.0):
-            return _loss(space, v["base"], in_axes, v["weights"], horizon, config.cvar, raw, p, truncate)
+            return _loss(space, v["base"], in_axes, v["weights"], horizon, cvar, raw, p, truncate)
 
-        value_and_grad = jax.jit(jax.value_and_grad(partial(loss, truncate=config.truncate), has_aux=True))
+        value_and_grad = jax.jit(jax.value_and_grad(partial(loss, truncate=truncate), has_aux=True))
         values = jax.jit(jax.vmap(lambda raw, p, v: loss(raw, p, v)[0], in_axes=(0, None, None)))
     value_and_grad, values = _replicated(value_and_grad, values_in), _padded(_replicated(values, values_in))
-    return Problem(space, base, params, in_axes, horizon, weights, config.cvar, value_and_grad, values)
+    return Problem(space, base, params, in_axes, horizon, weights, cvar, value_and_grad, values)
 
 
 def _replicated(fn: Any, values_in: dict) -> Any:

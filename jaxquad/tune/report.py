@@ -184,6 +184,31 @@ def learning_curve(history: list[dict]) -> Figure:
     return fig
 
 
+def hybrid_curve(history: list[dict]) -> Figure:
+    """The hybrid's best training objective against the generation, each gradient step marked
+    as taken (filled) or refused by the guard (open), and its step size."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    gens = [h for h in history if h["kind"] == "generation"]
+    steps = [h for h in history if h["kind"] == "gradient"]
+    axes[0].semilogy([h["generation"] for h in gens], [h["best_objective"] for h in gens], "C0", drawstyle="steps-post",
+                     label="best so far")  # fmt: skip
+    for taken, style in ((True, "C3o"), (False, "C3x")):
+        rows = [h for h in steps if h["taken"] == taken]
+        axes[0].semilogy([h["generation"] for h in rows], [h["best_objective"] for h in rows], style, linestyle="none",
+                         label="gradient step " + ("taken" if taken else "refused"))  # fmt: skip
+    axes[0].set_ylabel("objective (training batch)")
+    axes[0].legend()
+    rows = [h for h in steps if h["taken"]]
+    axes[1].semilogy([h["generation"] for h in rows], [h["step"] for h in rows], "C3o")
+    axes[1].set_ylabel("step taken (CMA-ES std. devs)")
+    axes[1].set_xlabel("CMA-ES generation")
+    _integer_axis(axes[1].xaxis)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle("hybrid tuning: CMA-ES with guarded gradient steps")
+    return fig
+
+
 def objective_vs_rollouts(curves: dict[str, tuple[list[int], list[float]]]) -> Figure:
     """Best objective so far against rollouts spent, for each method."""
     fig, ax = plt.subplots(figsize=(8, 4.5))

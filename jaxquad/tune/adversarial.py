@@ -1,0 +1,125 @@
+"""Min-max tuning: the gains against a growing pool of worst-case disturbances.
+
+Tuning on random samples leaves the controller breakable inside the same disturbance bounds:
+the attack (:mod:`jaxquad.attack.search`) finds disturbances of Assumption 1's family that the
+Monte Carlo samples never contain. Each round of :func:`tune`
+
+1. attacks the current gains (projected gradient ascent over the family of an attack config,
+   on the nominal plant of one scenario) and adds the worst member found to the pool;
+2. tunes the gains with the hybrid (:mod:`jaxquad.tune.hybrid`, from the current gains with a
+   smaller CMA-ES step) on the Monte Carlo objective plus ``weight`` times the largest cost of
+   any pool member (:class:`MinMax`); the guard stays the held-out Monte Carlo samples, so no
+   gradient step trades their success for the pool's.
+
+The pool has ``rounds`` slots filled cyclically with the members found so far, so that every
+round runs the same compiled programs (a repeated member does not change a maximum).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import jax
+import numpy as np
+
+from jaxquad._pytree import replace
+from jaxquad.attack import config as attack_config
+from jaxquad.attack import search
+from jaxquad.attack.family import Bounds, Coordinates, to_disturbance
+from jaxquad.model.presets import build_params
+from jaxquad.tune import hybrid
+from jaxquad.tune.config import TuneConfig
+from jaxquad.tune.problem import Problem, Raw, build_problem
+
+
+@dataclasses.dataclass(frozen=True)
+class MinMax:
+    """The Monte Carlo problem ``mc`` plus ``weight`` times the worst cost over the pool problem
+    ``pool`` (its aggregate is the maximum): the interface of :class:`Problem` that the hybrid
+    uses (space, base, params, n_samples, values, value_and_grad)."""
+
+    mc: Problem
+    pool: Problem
+    weight: float
+
+    space = property(lambda self: self.mc.space)
+    base = property(lambda self: self.mc.base)
+    params = property(lambda self: self.mc.params)
+    n_samples = property(lambda self: self.mc.n_samples + self.pool.n_samples)
+
+    def values(self, raws: Raw, params: Any = None) -> jax.Array:
+        """Objectives of stacked raw gain sets (``params`` ignored: each part has its own batch)."""
+        return self.mc.values(raws, self.mc.params) + self.weight * self.pool.values(raws, self.pool.params)
+
+    def value_and_grad(self, raw: Raw, params: Any = None) -> tuple[tuple[jax.Array, Any], Raw]:
+        """((objective, the Monte Carlo metrics), gradient)."""
+        (v_mc, m), g_mc = self.mc.value_and_grad(raw, self.mc.params)
+        (v_pool, _), g_pool = self.pool.value_and_grad(raw, self.pool.params)
+        grads = {k: g_mc[k] + self.weight * g_pool[k] for k in g_mc}
+        return (v_mc + self.weight * v_pool, m), grads
+
+
+def pool_problem(mc: Problem, members: list[Coordinates], config: TuneConfig) -> Problem:
+    """The nominal plant of the adversarial scenario under each pool member's disturbance
+    (``rounds`` slots, filled cyclically), with ``mc``'s space, base gains and weights; its
+    aggregate is the largest cost."""
+    settings = config.adversarial
+    bounds = _bounds(config, mc)
+    slots = [members[i % len(members)] for i in range(settings.rounds)]
+    x = jax.tree.map(lambda *leaves: np.stack(leaves), *slots)
+    dist = replace(jax.vmap(to_disturbance, in_axes=(0, None))(x, bounds), pwc_duration=bounds.pwc_duration)
+    nominal = build_params("default", settings.scenario, config.dtype)
+    params = replace(nominal, disturbance=dist)
+    shared = jax.tree.map(lambda _: None, nominal)
+    in_axes = replace(shared, disturbance=replace(jax.tree.map(lambda _: 0, dist), pwc_duration=None))
+    cvar = 1.0 / settings.rounds  # the mean of the worst 1 of `rounds`: the maximum
+    return build_problem(mc.space, mc.base, params, in_axes, mc.horizon, mc.weights, cvar=cvar)
+
+
+def _bounds(config: TuneConfig, mc: Problem) -> Bounds:
+    cfg = attack_config.load_config(config.resolve(config.adversarial.attack))
+    return attack_config.bounds(cfg, mc.horizon.T, mc.horizon.dt, config.dtype, f"attack {config.adversarial.attack!r}")
+
+
+def attack(gains_raw: Raw, mc: Problem, config: TuneConfig, key: jax.Array, progress: bool) -> search.Result:
+    """The attack's projected gradient ascent on the nominal plant flown with ``gains_raw``."""
+    settings = config.adversarial
+    cfg = attack_config.load_config(config.resolve(settings.attack))
+    params = build_params("default", settings.scenario, config.dtype, gains=mc.space.gains(gains_raw, mc.base))
+    return search.gradient_ascent(params, _bounds(config, mc), mc.horizon, key, settings.restarts, settings.steps,
+                                  settings.learning_rate, cfg.search.surrogate, progress)  # fmt: skip
+
+
+def member_record(x: Coordinates) -> dict[str, list]:
+    """A pool member's coordinates as lists (report.json)."""
+    return {f.name: np.asarray(getattr(x, f.name)).tolist() for f in dataclasses.fields(x)}
+
+
+def tune(
+    mc: Problem, guard: Problem, config: TuneConfig, start: Raw, progress: bool = True
+) -> tuple[Raw, float, list[dict], list[Coordinates]]:
+    """``config.adversarial.rounds`` rounds of attack and hybrid tuning from ``start``; returns
+    the raw gains of the last round, their min-max objective, the per-round history (the
+    attack's worst pos_ultimate against the gains it attacked, the Monte Carlo and pool
+    objectives after the round, wall time) and the pool."""
+    settings = config.adversarial
+    inner = config.hybrid.model_copy(update={"generations": settings.generations, "sigma": settings.sigma})
+    key = jax.random.PRNGKey(settings.seed)
+    raw, pool, history, t0 = start, [], [], time.perf_counter()
+    value = math.inf
+    for r in range(settings.rounds):
+        found = attack(raw, mc, config, jax.random.fold_in(key, r), progress)
+        pool.append(found.best)
+        problem = MinMax(mc, pool_problem(mc, pool, config), settings.weight)
+        raw, value, _ = hybrid.tune(problem, guard, inner, progress, start=raw, seed=settings.seed + r)
+        stacked = {k: v[None] for k, v in raw.items()}
+        history.append({
+            "round": r, "attacked_pos_ultimate": found.pos_ultimate, "objective": value,
+            "mc_objective": float(mc.values(stacked, mc.params)[0]),
+            "pool_objective": float(problem.pool.values(stacked, problem.pool.params)[0]),
+            "wall_s": time.perf_counter() - t0,
+        })  # fmt: skip
+    return raw, value, history, pool
