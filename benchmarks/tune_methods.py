@@ -42,7 +42,8 @@ def main() -> int:
     p.add_argument("--wall", type=float, default=60.0, help="seconds per method and seed")
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--fresh", type=int, default=2000, help="fresh held-out samples per scenario (0: none)")
-    p.add_argument("--methods", default="hybrid,cma_es,random_search,adam", help="comma-separated subset")
+    p.add_argument("--methods", default="hybrid,cma_es,random_search,adam",
+                   help="comma-separated: hybrid[_inject|_apart], cma_es, random_search, adam")  # fmt: skip
     p.add_argument("--json", type=Path, help="write the results here")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "tune_methods", help="figure and gains files")
     args = p.parse_args()
@@ -82,10 +83,11 @@ def main() -> int:
         print(f"\n## {path.name}: first call (compile and run) and second call (run), s\n")
         print(table(["program", "first call", "second call"],
                     [[k, f"{a:.1f}", f"{b:.2f}"] for k, (a, b) in compile_s.items()]))  # fmt: skip
-        runs: dict[str, list[dict]] = {"hybrid": [], "cma_es": [], "random_search": [], "adam": []}
+        names = args.methods.split(",")
+        runs: dict[str, list[dict]] = {name: [] for name in names}
         best_sets = {}
         for seed in range(args.seeds):
-            for name in [m for m in ("hybrid", "cma_es", "random_search") if m in args.methods.split(",")]:
+            for name in [m for m in names if m != "adam"]:
                 best, value, history = _method(name, problem, guard, config, settings, seed, args.wall)
                 at = _at(history, args.wall)  # a run overshoots by its last generation: judged at the budget
                 runs[name].append({"seed": seed, "objective": at, "final_objective": value, "history": history})
@@ -93,8 +95,6 @@ def main() -> int:
                     best_sets[name] = (best, value)
                 print(f"{path.stem} seed {seed} {name}: {value:.5g} after {history[-1]['wall_s']:.1f} s, "
                       f"{history[-1]['rollouts']:.0f} rollouts", flush=True)  # fmt: skip
-        for name in [m for m in runs if m not in args.methods.split(",")]:
-            del runs[name]
         adam_cost = compile_s["value_and_grad"][1] / (compile_s["values (8 candidates)"][1] / 8)
         if "adam" in runs:
             with tempfile.TemporaryDirectory() as folder:
@@ -114,16 +114,16 @@ def main() -> int:
             rollouts = np.asarray([e["history"][-1]["rollouts"] for e in entries])
             rows.append([name, len(entries), f"{np.median(values):.4f}", f"{values.min():.4f}-{values.max():.4f}",
                          f"{np.median(rollouts):.0f}"])  # fmt: skip
-        pairs = list(zip(runs.get("hybrid", []), runs.get("cma_es", []), strict=False))
-        wins = [h["objective"] < c["objective"] for h, c in pairs]
+        wins = {}
         print(f"\n## {path.name}: best training objective after {args.wall:g} s per run ({problem.n_samples} "
               f"samples; a gradient counted as {adam_cost:.1f} rollouts per sample)\n")  # fmt: skip
         print(table(["method", "runs", "median", "min-max", "rollouts (median)"], rows))
-        print(
-            f"\nhybrid below CMA-ES in {sum(wins)} of {len(wins)} seeds: "
-            + ", ".join(f"{h['objective']:.4f} vs {c['objective']:.4f}" for h, c in pairs)
-        )
-        colours = {"hybrid": "C0", "cma_es": "C1", "random_search": "C2", "adam": "C3"}
+        for name in [m for m in runs if m.startswith("hybrid") and "cma_es" in runs]:
+            pairs = list(zip(runs[name], runs["cma_es"], strict=True))
+            wins[name] = sum(h["objective"] < c["objective"] for h, c in pairs)
+            print(f"\n{name} below CMA-ES in {wins[name]} of {len(pairs)} seeds: "
+                  + ", ".join(f"{h['objective']:.4f} vs {c['objective']:.4f}" for h, c in pairs))  # fmt: skip
+        colours = dict(zip(names, ("C0", "C1", "C2", "C3", "C4", "C5"), strict=False))
         for name, entries in runs.items():
             for i, e in enumerate(entries):
                 ax.step([h["wall_s"] for h in e["history"]], [h["best_objective"] for h in e["history"]],
@@ -134,15 +134,17 @@ def main() -> int:
         ax.legend()
 
         results["configs"][path.name] = {
-            "compile_s": compile_s, "gradient_cost_rollouts_per_sample": adam_cost, "hybrid_wins": sum(wins),
+            "compile_s": compile_s, "gradient_cost_rollouts_per_sample": adam_cost, "wins_over_cma_es": wins,
             "runs": runs,
         }  # fmt: skip
-        if args.fresh == 0 or not {"hybrid", "cma_es"} <= set(best_sets):
+        for name, (raw, _) in best_sets.items():
+            header = f"lowest {name} set of benchmarks/tune_methods.py on {path.name} ({args.wall:g} s per run)"
+            save_gains(problem.space.gains(raw, problem.base), args.out / f"{path.stem}_{name}.toml", header=header)
+        if args.fresh == 0:
             continue
-        gain_sets = {name: problem.space.gains(best_sets[name][0], problem.base) for name in ("hybrid", "cma_es")}
+        gain_sets = {name: problem.space.gains(raw, problem.base) for name, (raw, _) in best_sets.items()
+                     if name != "random_search"}  # fmt: skip
         gain_sets["recommended"] = load_gains("recommended", config.dtype)
-        header = f"lowest hybrid set of benchmarks/tune_methods.py on {path.name} ({args.wall:g} s per run)"
-        save_gains(gain_sets["hybrid"], args.out / f"{path.stem}_hybrid.toml", header=header)
         fresh = _common.fresh_held_out(config, gain_sets, args.fresh)
         print(f"\n## {path.name}: {args.fresh} fresh samples per scenario (seeds + {_common.FRESH_SEED_OFFSET})\n")
         print(_common.fresh_table(fresh))
@@ -188,7 +190,9 @@ def _method(name: str, problem, guard, config, settings, seed: int, wall: float)
     """(best raw, objective, history) of one method's run of ``wall`` seconds."""
     from jaxquad.tune import baselines, hybrid
 
-    if name == "hybrid":
+    if name.startswith("hybrid"):  # "hybrid": the config's settings; "hybrid_inject" / "hybrid_apart": inject on / off
+        if name != "hybrid":
+            settings = settings.model_copy(update={"inject": name == "hybrid_inject"})
         return hybrid.tune(problem, guard, settings, progress=False, wall_s=wall, seed=seed)
     if name == "cma_es":
         return baselines.cma_es(problem, 10**12, settings.sigma, settings.population, seed, progress=False, wall_s=wall)

@@ -40,6 +40,7 @@ range is a ``ValueError`` naming the key, before any compute.
     patience = 3              # CMA-ES stalled this many generations: guarded gradient steps
     max_steps = 8             # at most this many per phase, while the guard takes them
     min_gain = 2e-3           # and each lowers the objective by at least this (relative)
+    inject = true             # a phase's result joins CMA-ES's next population
     line_steps = 7            # step sizes tried per gradient step
     step = 1.0                # the first gradient step, in CMA-ES standard deviations
     guard_samples = 64        # held-out samples that must confirm a step (default train_samples)
@@ -123,6 +124,7 @@ class HybridModel(_Strict):
     patience: Count = 3  # generations without improvement before a gradient phase (doubled after a refused one)
     max_steps: Count = 8  # gradient steps per phase at most
     min_gain: NonNegative = 2e-3  # a phase goes on while each step lowers the objective by this much (relative)
+    inject: bool = True  # a phase's result joins CMA-ES's next population
     line_steps: Annotated[int, pydantic.Field(ge=1, le=7)] = 7  # step sizes tried (with the incumbent: 8 on the guard)
     step: Positive = 1.0  # the first step, in CMA-ES standard deviations
     guard_samples: Count | None = None  # held-out samples of the guard (default: train_samples, one program)

@@ -19,7 +19,8 @@ not improved for ``patience`` generations, a gradient phase from the best gain s
    objective by at least ``min_gain`` (relative) the phase goes on from it (next t0 twice the
    step taken, at most ``max_steps`` steps); otherwise the phase ends.
 
-After a phase the best is injected into CMA-ES's next population. A phase that took no step
+With ``inject`` the best after a phase joins CMA-ES's next population; without, CMA-ES runs
+exactly as it would alone and the phases refine the best either has found. A phase that took no step
 doubles the patience before the next one, so where the gradient is uninformative (across
 jumps, or at a minimum CMA-ES has found) it costs ever less of the run; where it is
 informative the phases descend at the cost of a few forward batches per step. No step is
@@ -71,7 +72,7 @@ def accept(train: np.ndarray, guard: np.ndarray, current: float, current_guard: 
 
 
 class Checkpoint(NamedTuple):
-    """Where :func:`tune` saves its state after every gradient step, and what it was run from
+    """Where :func:`tune` saves its state after every gradient phase, and what it was run from
     (the run's hash and input digests, :mod:`jaxquad.tune.inputs`)."""
 
     path: Path
@@ -158,7 +159,7 @@ def tune(
                        grad_value=float(value))  # fmt: skip
                 if gain < settings.min_gain:  # refused, or too small to be worth another gradient
                     break
-            if taken:
+            if taken and settings.inject:
                 s.es.inject([s.best], force=True)
             # tried again after `patience` more stalled generations if a step was taken, else after twice as many
             s = s._replace(stalled=0, wait=settings.patience if taken else 2 * s.wait)
