@@ -43,6 +43,9 @@ def main() -> int:
     p.add_argument("--json", type=Path)
     p.add_argument("--out", type=Path, default=ROOT / "out" / "tune_adversarial")
     args = p.parse_args()
+    from _common import use_host_devices
+
+    use_host_devices(args.devices)  # before anything starts JAX (the smoke configs import jaxquad)
     overrides: dict = {"seed": ROUND_SEED, "attack": str(args.attack)}
     restarts, steps = None, None
     if args.quick:
@@ -53,9 +56,6 @@ def main() -> int:
         overrides |= {"rounds": 2, "restarts": 2, "steps": 2, "generations": 2}
         args.seeds, args.fresh, restarts, steps = 1, SMOKE_SAMPLES, 2, 2
         args.out = args.config.parent
-    from _common import use_host_devices
-
-    use_host_devices(args.devices)
     info = machine()
     print_machine(info)
 
@@ -114,7 +114,7 @@ def main() -> int:
     print(f"\n## 3. {args.fresh} fresh samples per scenario (seeds + {_common.FRESH_SEED_OFFSET})\n")
     print(_common.fresh_table(fresh))
 
-    nominal = build_params("default", settings.scenario, "float64")
+    nominal = build_params("default", settings.scenario, config.dtype)
     m, g = float(nominal.plant.m), 9.81
     thrust_max = float(np.asarray(nominal.limits.thrust_max))
     D = np.asarray(cfg.D, np.float64)
@@ -123,7 +123,7 @@ def main() -> int:
     lateral = (g - D[2]) * np.tan(np.radians(tilt))
     print(f"\n## 4. Authority against the family's bounds (nominal plant, scenario {settings.scenario})\n")
     print(f"thrust to hold the largest disturbance: {need:.1f} N of {thrust_max:.1f} N; at the {tilt:.0f}-degree "
-          f"tilt cap with {D[2]:g} m/s^2 upward: {lateral:.2f} m/s^2 of horizontal authority for "
+          f"tilt cap, less {D[2]:g} m/s^2 of vertical disturbance: {lateral:.2f} m/s^2 of horizontal authority for "
           f"{np.hypot(D[0], D[1]):.2f} m/s^2 of horizontal disturbance")  # fmt: skip
     if args.json:
         record = {"machine": info, "config": str(args.config), "start": args.gains, "settings": settings.model_dump(),

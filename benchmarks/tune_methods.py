@@ -47,6 +47,9 @@ def main() -> int:
     p.add_argument("--json", type=Path, help="write the results here")
     p.add_argument("--out", type=Path, default=ROOT / "out" / "tune_methods", help="figure and gains files")
     args = p.parse_args()
+    from _common import use_host_devices
+
+    use_host_devices(args.devices)  # before anything starts JAX (the smoke configs import jaxquad)
     configs = args.config or list(CONFIGS)
     if args.quick:
         args.wall, args.seeds, args.fresh = 20.0, 2, 256
@@ -54,9 +57,6 @@ def main() -> int:
         folder = Path(tempfile.mkdtemp(prefix="smoke_"))
         configs = [smoke_tune_config(configs[0], folder)]
         args.wall, args.seeds, args.fresh, args.out = 2.0, 1, SMOKE_SAMPLES, folder
-    from _common import use_host_devices
-
-    use_host_devices(args.devices)
     info = machine()
     print_machine(info)
 

@@ -27,8 +27,6 @@ informative the phases descend at the cost of a few forward batches per step. No
 taken that the held-out samples do not confirm.
 """
 
-from __future__ import annotations
-
 import json
 import math
 import os
