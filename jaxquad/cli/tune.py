@@ -22,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="output folder (checkpoints, gains, report)")
     parser.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
     parser.add_argument("--overwrite", action="store_true", help="start again, replacing the run already in --out")
+    parser.add_argument("--method", choices=("hybrid", "adam"), help="override the config's method")
     parser.add_argument("--steps", type=options.positive, help="override the config's number of Adam steps")
     parser.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
     parser.add_argument(
@@ -40,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--resume and --overwrite exclude each other")
     from jaxquad import tune
 
-    given = (SMOKE if args.smoke else {}) | {"steps": args.steps, "report_samples": args.report_samples}
+    overrides = {"method": args.method, "steps": args.steps, "report_samples": args.report_samples}
+    given = (SMOKE if args.smoke else {}) | overrides
     config = tune.load_tune_config(args.config, {k: v for k, v in given.items() if v is not None})
     if args.adversarial or (args.smoke and config.adversarial is not None):
         adversarial = (config.adversarial or tune.AdversarialModel()).model_dump()
