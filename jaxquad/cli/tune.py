@@ -42,13 +42,12 @@ def run(args: argparse.Namespace) -> int:
     from jaxquad import tune
 
     overrides = {"method": args.method, "steps": args.steps, "report_samples": args.report_samples}
-    given = (SMOKE if args.smoke else {}) | overrides
-    config = tune.load_tune_config(args.config, {k: v for k, v in given.items() if v is not None})
+    given = {k: v for k, v in ((SMOKE if args.smoke else {}) | overrides).items() if v is not None}
+    config = tune.load_tune_config(args.config, given)
     if args.adversarial or (args.smoke and config.adversarial is not None):
         adversarial = (config.adversarial or tune.AdversarialModel()).model_dump()
         adversarial |= SMOKE_ADVERSARIAL if args.smoke else {}
-        config = tune.load_tune_config(args.config, {**{k: v for k, v in given.items() if v is not None},
-                                                      "adversarial": adversarial})  # fmt: skip
+        config = tune.load_tune_config(args.config, given | {"adversarial": adversarial})
     options.enable_dtype(config.dtype)
     flags = dict(resume=args.resume, overwrite=args.overwrite, baselines=not args.no_baselines)
     result = tune.run(config, args.out, **flags, progress=not args.no_progress)

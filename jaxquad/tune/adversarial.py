@@ -29,6 +29,7 @@ from jaxquad._pytree import replace
 from jaxquad.attack import config as attack_config
 from jaxquad.attack import search
 from jaxquad.attack.family import Bounds, Coordinates, to_disturbance
+from jaxquad.model.params import Params
 from jaxquad.model.presets import build_params
 from jaxquad.tune import hybrid
 from jaxquad.tune.config import TuneConfig
@@ -65,31 +66,38 @@ class MinMax:
 def pool_problem(mc: Problem, members: list[Coordinates], config: TuneConfig) -> Problem:
     """The nominal plant of the adversarial scenario under each pool member's disturbance
     (``rounds`` slots, filled cyclically), with ``mc``'s space, base gains and weights; its
-    aggregate is the largest cost."""
+    aggregate is the largest cost. A later pool of the same config is the same problem with
+    other parameters (:func:`pool_batch`): its compiled programs serve every round."""
+    params, in_axes = pool_batch(members, config, _family(config, mc)[1])
+    cvar = 1.0 / config.adversarial.rounds  # the mean of the worst 1 of `rounds`: the maximum
+    return build_problem(mc.space, mc.base, params, in_axes, mc.horizon, mc.weights, cvar=cvar)
+
+
+def pool_batch(members: list[Coordinates], config: TuneConfig, bounds: Bounds) -> tuple[Params, Params]:
+    """(params, in_axes): the nominal plant under the members' disturbances, in ``rounds`` slots."""
     settings = config.adversarial
-    bounds = _bounds(config, mc)
     slots = [members[i % len(members)] for i in range(settings.rounds)]
     x = jax.tree.map(lambda *leaves: np.stack(leaves), *slots)
     dist = replace(jax.vmap(to_disturbance, in_axes=(0, None))(x, bounds), pwc_duration=bounds.pwc_duration)
     nominal = build_params("default", settings.scenario, config.dtype)
-    params = replace(nominal, disturbance=dist)
     shared = jax.tree.map(lambda _: None, nominal)
     in_axes = replace(shared, disturbance=replace(jax.tree.map(lambda _: 0, dist), pwc_duration=None))
-    cvar = 1.0 / settings.rounds  # the mean of the worst 1 of `rounds`: the maximum
-    return build_problem(mc.space, mc.base, params, in_axes, mc.horizon, mc.weights, cvar=cvar)
+    return replace(nominal, disturbance=dist), in_axes
 
 
-def _bounds(config: TuneConfig, mc: Problem) -> Bounds:
-    cfg = attack_config.load_config(config.resolve(config.adversarial.attack))
-    return attack_config.bounds(cfg, mc.horizon.T, mc.horizon.dt, config.dtype, f"attack {config.adversarial.attack!r}")
+def _family(config: TuneConfig, mc: Problem) -> tuple[attack_config.AttackConfig, Bounds]:
+    """The adversarial attack config and its bounds over ``mc``'s horizon."""
+    path = config.adversarial.attack
+    cfg = attack_config.load_config(config.resolve(path))
+    return cfg, attack_config.bounds(cfg, mc.horizon.T, mc.horizon.dt, config.dtype, f"attack {path!r}")
 
 
 def attack(gains_raw: Raw, mc: Problem, config: TuneConfig, key: jax.Array, progress: bool) -> search.Result:
     """The attack's projected gradient ascent on the nominal plant flown with ``gains_raw``."""
     settings = config.adversarial
-    cfg = attack_config.load_config(config.resolve(settings.attack))
+    cfg, bounds = _family(config, mc)
     params = build_params("default", settings.scenario, config.dtype, gains=mc.space.gains(gains_raw, mc.base))
-    return search.gradient_ascent(params, _bounds(config, mc), mc.horizon, key, settings.restarts, settings.steps,
+    return search.gradient_ascent(params, bounds, mc.horizon, key, settings.restarts, settings.steps,
                                   settings.learning_rate, cfg.search.surrogate, progress)  # fmt: skip
 
 
@@ -109,11 +117,15 @@ def tune(
     inner = config.hybrid.model_copy(update={"generations": settings.generations, "sigma": settings.sigma})
     key = jax.random.PRNGKey(settings.seed)
     raw, pool, history, t0 = start, [], [], time.perf_counter()
-    value = math.inf
+    value, problem = math.inf, None
     for r in range(settings.rounds):
         found = attack(raw, mc, config, jax.random.fold_in(key, r), progress)
         pool.append(found.best)
-        problem = MinMax(mc, pool_problem(mc, pool, config), settings.weight)
+        if problem is None:
+            problem = MinMax(mc, pool_problem(mc, pool, config), settings.weight)
+        else:  # the same programs, the grown pool as their parameters
+            params = pool_batch(pool, config, _family(config, mc)[1])[0]
+            problem = dataclasses.replace(problem, pool=dataclasses.replace(problem.pool, params=params))
         raw, value, _ = hybrid.tune(problem, guard, inner, progress, start=raw, seed=settings.seed + r)
         stacked = {k: v[None] for k, v in raw.items()}
         history.append({

@@ -36,6 +36,12 @@ def unflat(problem: Problem, x: np.ndarray) -> Raw:
     return out
 
 
+def evaluate(problem: Problem, xs: list[np.ndarray]) -> np.ndarray:
+    """The objectives of the flat raw vectors ``xs`` (one batch of candidates), inf where not finite."""
+    values = np.asarray(problem.values(stack([unflat(problem, np.asarray(x)) for x in xs]), problem.params), np.float64)
+    return np.where(np.isfinite(values), values, np.inf)
+
+
 def _record(history: list[dict], values: np.ndarray, n: int, t0: float) -> None:
     best = min([h["best_objective"] for h in history[-1:]] + [float(np.nanmin(values))])
     history.append({
@@ -94,12 +100,11 @@ def cma_es(
     generations = max(1, budget // (n * population))
     for _ in tqdm(range(generations), desc="CMA-ES", disable=not progress):
         xs = es.ask()
-        raws = [unflat(problem, np.asarray(x)) for x in xs]
-        values = np.asarray(problem.values(stack(raws), problem.params), np.float64)
+        values = evaluate(problem, xs)
         values = np.where(np.isfinite(values), values, 1e30)
         es.tell(xs, values.tolist())
         if values.min() < best_value:
-            best, best_value = raws[int(values.argmin())], float(values.min())
+            best, best_value = unflat(problem, np.asarray(xs[int(values.argmin())])), float(values.min())
         _record(history, values, n, t0)
         if wall_s is not None and history[-1]["wall_s"] >= wall_s:
             break

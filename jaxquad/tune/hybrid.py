@@ -40,7 +40,7 @@ import cma
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxquad.tune.baselines import flat, stack, unflat
+from jaxquad.tune.baselines import evaluate, flat, unflat
 from jaxquad.tune.config import HybridModel, TuneConfig
 from jaxquad.tune.problem import Problem, Raw, make_problem
 
@@ -125,7 +125,7 @@ def tune(
     bar = tqdm(total=settings.generations, initial=s.generation, desc="hybrid", disable=not progress)
     while s.generation < settings.generations and not out_of_time():
         xs = s.es.ask()
-        values = _values(problem, xs)
+        values = evaluate(problem, xs)
         s.es.tell(xs, np.where(np.isfinite(values), values, 1e30).tolist())
         improved = values.min() < s.best_value
         if improved:
@@ -138,12 +138,13 @@ def tune(
             while taken < settings.max_steps and not out_of_time():
                 (value, _), grads = problem.value_and_grad(unflat(problem, s.best), problem.params)
                 ts = step * 0.5 ** np.arange(settings.line_steps)
-                candidates = [s.best + t * direction(flat(problem, grads), np.asarray(s.es.stds)) for t in ts]
-                train = _values(problem, candidates)
+                d = direction(flat(problem, grads), np.asarray(s.es.stds))
+                candidates = [s.best + t * d for t in ts]
+                train = evaluate(problem, candidates)
                 spent = settings.gradient_cost * n + len(candidates) * n
                 flown = bool(np.any(train < s.best_value))  # the guard is flown only when a candidate could be taken
                 if flown:
-                    guarded = _values(guard, [s.best, *candidates])
+                    guarded = evaluate(guard, [s.best, *candidates])
                     k = accept(train, guarded[1:], s.best_value, float(guarded[0]))
                     spent += (len(candidates) + 1) * n_guard
                 else:
@@ -202,9 +203,3 @@ def _load(path: Path) -> _State:
         raise ValueError(f"{str(path)!r}: damaged checkpoint ({error}); pass --overwrite to start again") from None
     np.random.set_state(rng)  # noqa: NPY002
     return state
-
-
-def _values(problem: Problem, xs: list[np.ndarray]) -> np.ndarray:
-    """The objectives of the flat raw vectors ``xs`` (one batch of candidates), inf where not finite."""
-    values = np.asarray(problem.values(stack([unflat(problem, np.asarray(x)) for x in xs]), problem.params), np.float64)
-    return np.where(np.isfinite(values), values, np.inf)

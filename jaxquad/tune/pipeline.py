@@ -120,11 +120,12 @@ def run(
     gain_sets = {"table2": reference_gains(train_sweep, config.dtype)}
     if config.start is not None:  # started elsewhere: the reference and the start both in the report
         gain_sets["start"] = problem.base
+    # the guard batch of the hybrid and of the min-max rounds: one problem, one set of programs
+    guard = hybrid.guard_problem(config) if config.method == "hybrid" or config.adversarial is not None else None
     if config.method == "hybrid":
         name, label = "hybrid", "hybrid (CMA-ES + guarded gradient)"
         checkpoint = hybrid.Checkpoint(out / CHECKPOINT, config_hash, digests)
-        raw, final, history = hybrid.tune(problem, hybrid.guard_problem(config), config.hybrid, progress,
-                                          checkpoint=checkpoint)  # fmt: skip
+        raw, final, history = hybrid.tune(problem, guard, config.hybrid, progress, checkpoint=checkpoint)
         curves = {label: ([h["rollouts"] for h in history], [h["best_objective"] for h in history])}
         taken = [h["taken"] for h in history if h["kind"] == "gradient"]
         extra = {"gradient_steps": len(taken), "gradient_steps_taken": sum(taken)}
@@ -142,8 +143,7 @@ def run(
     methods = {name: {"rollouts": history[-1]["rollouts"], "wall_s": history[-1]["wall_s"], "objective": final}
                | extra}  # fmt: skip
     if config.adversarial is not None:
-        adv_raw, adv_value, rounds, pool = adversarial.tune(problem, hybrid.guard_problem(config), config, raw,
-                                                            progress)  # fmt: skip
+        adv_raw, adv_value, rounds, pool = adversarial.tune(problem, guard, config, raw, progress)
         gain_sets["adversarial"] = problem.space.gains(adv_raw, problem.base)
         header = f"min-max tuned gains: {command}, then {config.adversarial.rounds} attack rounds"
         save_gains(gain_sets["adversarial"], out / "adversarial_gains.toml", header=header)

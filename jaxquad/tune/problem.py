@@ -115,7 +115,7 @@ def build_problem(
     """The problem of tuning ``space`` from ``base`` on the batch ``params`` (``in_axes``):
     its compiled objective and gradient (the options as in a tune config)."""
     size = layout.batch_size(params, in_axes)
-    offsets = smoothing_offsets(space, base, size, smoothing, jnp.dtype(jax.tree.leaves(base)[0].dtype).name)
+    offsets = smoothing_offsets(space, base, size, smoothing, jax.tree.leaves(base)[0].dtype)
     # The base gains, weights and offsets are call-time arguments, not constants of the programs:
     # runs that differ only in their values (other weights; another start where the config sets
     # the ranges, which are constants) share compiled programs through the persistent cache.
@@ -161,7 +161,7 @@ def _padded(values: Any) -> Any:
     return call
 
 
-def smoothing_offsets(space: Space, base: Gains, size: int, smoothing: float, dtype: str) -> Raw:
+def smoothing_offsets(space: Space, base: Gains, size: int, smoothing: float, dtype: Any) -> Raw:
     """Sample i's fixed offset smoothing * N(0, 1) of every raw gain (numpy generator, seed 0):
     sample i is flown with raw + offset_i, so the objective is a fixed, deterministic estimate
     of the mean over gain perturbations of that size, which rewards gain sets with margins
