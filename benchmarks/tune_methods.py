@@ -37,7 +37,7 @@ CONFIGS = (ROOT / "tuning" / "robust.toml", ROOT / "tuning" / "robust_slow_adapt
 
 def main() -> int:
     p = parser(__doc__, "20 s per method and seed, 2 seeds, 256 fresh samples", repeats=1,
-               smoke="tiny copies of the configs, 2 s per method, 1 seed, 2 fresh samples")  # fmt: skip
+               smoke="tiny copies of the configs, 0.5 s per method, 1 seed, 2 fresh samples")  # fmt: skip
     p.add_argument("--config", type=Path, action="append", help="tune config (repeatable; default: both headline)")
     p.add_argument("--wall", type=float, default=60.0, help="seconds per method and seed")
     p.add_argument("--seeds", type=int, default=5)
@@ -56,7 +56,7 @@ def main() -> int:
     if args.smoke:
         folder = Path(tempfile.mkdtemp(prefix="smoke_"))
         configs = [smoke_tune_config(configs[0], folder)]
-        args.wall, args.seeds, args.fresh, args.out = 2.0, 1, SMOKE_SAMPLES, folder
+        args.wall, args.seeds, args.fresh, args.out = 0.5, 1, SMOKE_SAMPLES, folder
     info = machine()
     print_machine(info)
 
