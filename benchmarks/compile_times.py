@@ -7,7 +7,9 @@ A command's compile time is what JAX reports for tracing, lowering and compiling
 from the cache) every program it builds (``jax.monitoring`` duration events), summed; the table
 also names the longest single program. The commands: ``simulate --scenario A``, the demo sweep
 at a short horizon (the program does not depend on the horizon's length), the headline
-``tune robust`` for one step (its first gradient step) and ``attack default`` for one step.
+``tune robust`` at its smoke size with the default hybrid (two CMA-ES generations, which need
+not stall, so it may compute no gradient) and with ``--method adam`` (one gradient step), and
+``attack default`` for one step.
 ``--smoke`` runs only ``simulate`` and checks that the script runs.
 """
 
@@ -36,6 +38,7 @@ COMMANDS = {
     "simulate": ["simulate", "--scenario", "A"],
     "sweep": ["sweep", "default", "--smoke", "--no-plots", "--quiet"],
     "tune": ["tune", "robust", "--smoke", "--no-baselines", "--quiet"],
+    "tune --method adam": ["tune", "robust", "--method", "adam", "--smoke", "--no-baselines", "--quiet"],
     "attack": ["attack", "default", "--steps", "1", "--restarts", "1", "--no-progress"],
 }
 # run in the child: sum JAX's compile events, run the command, print the sums as the last line
@@ -81,7 +84,7 @@ def main() -> None:
     rows, result = [], {}
     with tempfile.TemporaryDirectory(prefix="jaxquad_compile_") as folder:
         for name, argv in commands.items():
-            cache = Path(folder) / f"cache_{name}"
+            cache = Path(folder) / f"cache_{name.replace(' ', '_')}"
             cold = run(argv, Path(folder) / f"{name}_cold", cache)
             warm = run(argv, Path(folder) / f"{name}_warm", cache)
             result[name] = {"cold": cold, "warm": warm}

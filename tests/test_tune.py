@@ -392,3 +392,24 @@ def test_table2_failures_on_held_out_samples_are_tilt_cap_limit_cycles_of_the_dr
     sampler = make_sampler(held, "float32")  # the listed values are that sample's own draw
     drawn = sampler.values(sampler.draw(np.array([worst["index"]])))
     assert worst["sampled"] == {k: float(v[0]) for k, v in drawn.items() if k != "scenario" and np.isfinite(v[0])}
+
+
+def test_smoke_sizes_apply_unless_an_option_sets_them():
+    """``--smoke`` shrinks the run (steps, samples, generations); an option given with it wins,
+    and an option left out neither undoes the smoke size nor the file's value."""
+    from jaxquad.cli import build_parser
+    from jaxquad.cli.tune import SMOKE, config_of
+
+    parser, _ = build_parser()
+
+    def config(*options):
+        return config_of(parser.parse_args(["tune", "robust", "--out", "unused", *options]))
+
+    smoke = config("--smoke")
+    assert (smoke.steps, smoke.train_samples, smoke.validation_samples, smoke.report_samples) == (1, 2, 2, 2)
+    assert smoke.hybrid.generations == SMOKE["hybrid"]["generations"]
+    both = config("--smoke", "--steps", "3", "--method", "adam")
+    assert (both.steps, both.report_samples, both.method) == (3, 2, "adam")
+    file = load_tune_config(Path(__file__).resolve().parents[1] / "tuning" / "robust.toml")
+    plain = config("--report-samples", "7")
+    assert (plain.steps, plain.train_samples, plain.report_samples) == (file.steps, file.train_samples, 7)

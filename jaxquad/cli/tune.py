@@ -7,8 +7,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from jaxquad.cli import options
+
+if TYPE_CHECKING:
+    from jaxquad.tune.config import TuneConfig
 
 SMOKE = {"steps": 1, "train_samples": 2, "validation_samples": 2, "report_samples": 2,
          "hybrid": {"generations": 2, "patience": 1, "population": 4}}  # fmt: skip
@@ -36,18 +40,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_progress(parser)
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.resume and args.overwrite:
-        raise ValueError("--resume and --overwrite exclude each other")
+def config_of(args: argparse.Namespace) -> TuneConfig:
+    """The config file with the command line's overrides: ``--smoke``'s sizes, then the options
+    given (an option left out keeps the smoke size or the file's value)."""
     from jaxquad import tune
 
-    overrides = {"method": args.method, "steps": args.steps, "report_samples": args.report_samples}
-    given = {k: v for k, v in ((SMOKE if args.smoke else {}) | overrides).items() if v is not None}
+    given = {"method": args.method, "steps": args.steps, "report_samples": args.report_samples}
+    given = (SMOKE if args.smoke else {}) | {k: v for k, v in given.items() if v is not None}
     config = tune.load_tune_config(args.config, given)
     if args.adversarial or (args.smoke and config.adversarial is not None):
         adversarial = (config.adversarial or tune.AdversarialModel()).model_dump()
         adversarial |= SMOKE_ADVERSARIAL if args.smoke else {}
         config = tune.load_tune_config(args.config, given | {"adversarial": adversarial})
+    return config
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite exclude each other")
+    from jaxquad import tune
+
+    config = config_of(args)
     options.enable_dtype(config.dtype)
     flags = dict(resume=args.resume, overwrite=args.overwrite, baselines=not args.no_baselines)
     result = tune.run(config, args.out, **flags, progress=not args.no_progress)
