@@ -226,12 +226,15 @@ def test_check_range_rejects_a_range_through_the_threshold():
 
 
 def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
+    """The ranges are set (Table 2's default ranges), so the second run, started from the first
+    one's CMA-ES gains, shares its compiled programs through the persistent cache."""
     config_path = tmp_path / "tune.toml"
     (tmp_path / "train.toml").write_text(TRAIN.format(T=0.3))
     config_path.write_text(
         'method = "adam"\ntrain = "train.toml"\nvalidation = "train.toml"\ndtype = "float64"\n'
         "train_samples = 2\nsteps = 2\n"
-        'warmup = 0\nvalidation_samples = 2\nreport_samples = 2\n\n[tune]\n"attitude.c" = {}\n"position.gamma" = {}\n\n'
+        "warmup = 0\nvalidation_samples = 2\nreport_samples = 2\n\n"
+        '[tune]\n"attitude.c" = {min = 0.5, max = 50.0}\n"position.gamma" = {min = 0.02, max = 2.0}\n\n'
         "[baselines]\nbudget_factor = 2.0\ncma_population = 2\n"
     )
     assert main(["tune", str(config_path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
