@@ -29,10 +29,11 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check jaxquad tests benchmarks notebooks
 
 # Notebooks run in their small size (JAXQUAD_NB_SIZE=small) under nbmake; unset, they run full size.
-# loadgroup: each test file on one worker, each benchmark script a group of its own (tests/conftest.py).
+# loadgroup: each test file on one worker, each benchmark script a group of its own (tests/conftest.py);
+# the ten slowest tests are listed at the end.
 test: $(STAMP)
 	$(BIN)/ruff check .
-	JAXQUAD_NB_SIZE=small $(BIN)/python -m pytest -n 2 --dist loadgroup tests notebooks --nbmake
+	JAXQUAD_NB_SIZE=small $(BIN)/python -m pytest -n 2 --dist loadgroup --durations=10 tests notebooks --nbmake
 
 clean:
 	rm -rf out .pytest_cache .ruff_cache
