@@ -118,9 +118,10 @@ def test_a_hybrid_whose_steps_are_all_refused_is_cma_es_exactly(tiny):
 def test_the_pool_objective_is_the_worst_members_cost(tiny):
     config, problem, _ = tiny
     config = config.model_copy(update={"adversarial": _adversarial(rounds=3)})
-    members = [adversarial.attack(problem.space.raw(problem.base), problem, config, jax.random.PRNGKey(i), False).best
-               for i in range(2)]  # fmt: skip
-    pool = adversarial.pool_problem(problem, members, config)
+    fam = adversarial.family(config, problem)
+    members = [adversarial.attack(problem.space.raw(problem.base), problem, config, fam, jax.random.PRNGKey(i), False)
+               .best for i in range(2)]  # fmt: skip
+    pool = adversarial.pool_problem(problem, members, config, fam.bounds)
     assert pool.n_samples == 3  # slots filled cyclically: members 0, 1, 0
     raw = problem.space.raw(problem.base)
     m = batch_metrics(problem.base, pool.params, pool.in_axes, pool.horizon)

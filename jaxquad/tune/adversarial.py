@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -63,12 +63,26 @@ class MinMax:
         return (v_mc + self.weight * v_pool, m), grads
 
 
-def pool_problem(mc: Problem, members: list[Coordinates], config: TuneConfig) -> Problem:
+class Family(NamedTuple):
+    """The disturbance family the min-max rounds attack: the attack config and its bounds."""
+
+    config: attack_config.AttackConfig
+    bounds: Bounds
+
+
+def family(config: TuneConfig, mc: Problem) -> Family:
+    """The family of ``config.adversarial.attack`` over ``mc``'s horizon (read once per run)."""
+    path = config.adversarial.attack
+    cfg = attack_config.load_config(config.resolve(path))
+    return Family(cfg, attack_config.bounds(cfg, mc.horizon.T, mc.horizon.dt, config.dtype, f"attack {path!r}"))
+
+
+def pool_problem(mc: Problem, members: list[Coordinates], config: TuneConfig, bounds: Bounds) -> Problem:
     """The nominal plant of the adversarial scenario under each pool member's disturbance
     (``rounds`` slots, filled cyclically), with ``mc``'s space, base gains and weights; its
     aggregate is the largest cost. A later pool of the same config is the same problem with
     other parameters (:func:`pool_batch`): its compiled programs serve every round."""
-    params, in_axes = pool_batch(members, config, _family(config, mc)[1])
+    params, in_axes = pool_batch(members, config, bounds)
     cvar = 1.0 / config.adversarial.rounds  # the mean of the worst 1 of `rounds`: the maximum
     return build_problem(mc.space, mc.base, params, in_axes, mc.horizon, mc.weights, cvar=cvar)
 
@@ -85,20 +99,14 @@ def pool_batch(members: list[Coordinates], config: TuneConfig, bounds: Bounds) -
     return replace(nominal, disturbance=dist), in_axes
 
 
-def _family(config: TuneConfig, mc: Problem) -> tuple[attack_config.AttackConfig, Bounds]:
-    """The adversarial attack config and its bounds over ``mc``'s horizon."""
-    path = config.adversarial.attack
-    cfg = attack_config.load_config(config.resolve(path))
-    return cfg, attack_config.bounds(cfg, mc.horizon.T, mc.horizon.dt, config.dtype, f"attack {path!r}")
-
-
-def attack(gains_raw: Raw, mc: Problem, config: TuneConfig, key: jax.Array, progress: bool) -> search.Result:
-    """The attack's projected gradient ascent on the nominal plant flown with ``gains_raw``."""
+def attack(
+    gains_raw: Raw, mc: Problem, config: TuneConfig, fam: Family, key: jax.Array, progress: bool
+) -> search.Result:
+    """The attack's projected gradient ascent over ``fam`` on the nominal plant flown with ``gains_raw``."""
     settings = config.adversarial
-    cfg, bounds = _family(config, mc)
     params = build_params("default", settings.scenario, config.dtype, gains=mc.space.gains(gains_raw, mc.base))
-    return search.gradient_ascent(params, bounds, mc.horizon, key, settings.restarts, settings.steps,
-                                  settings.learning_rate, cfg.search.surrogate, progress)  # fmt: skip
+    return search.gradient_ascent(params, fam.bounds, mc.horizon, key, settings.restarts, settings.steps,
+                                  settings.learning_rate, fam.config.search.surrogate, progress)  # fmt: skip
 
 
 def member_record(x: Coordinates) -> dict[str, list]:
@@ -117,14 +125,14 @@ def tune(
     inner = config.hybrid.model_copy(update={"generations": settings.generations, "sigma": settings.sigma})
     key = jax.random.PRNGKey(settings.seed)
     raw, pool, history, t0 = start, [], [], time.perf_counter()
-    value, problem = math.inf, None
+    value, problem, fam = math.inf, None, family(config, mc)
     for r in range(settings.rounds):
-        found = attack(raw, mc, config, jax.random.fold_in(key, r), progress)
+        found = attack(raw, mc, config, fam, jax.random.fold_in(key, r), progress)
         pool.append(found.best)
         if problem is None:
-            problem = MinMax(mc, pool_problem(mc, pool, config), settings.weight)
+            problem = MinMax(mc, pool_problem(mc, pool, config, fam.bounds), settings.weight)
         else:  # the same programs, the grown pool as their parameters
-            params = pool_batch(pool, config, _family(config, mc)[1])[0]
+            params = pool_batch(pool, config, fam.bounds)[0]
             problem = dataclasses.replace(problem, pool=dataclasses.replace(problem.pool, params=params))
         raw, value, _ = hybrid.tune(problem, guard, inner, progress, start=raw, seed=settings.seed + r)
         stacked = {k: v[None] for k, v in raw.items()}
