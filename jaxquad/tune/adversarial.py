@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import numpy as np
@@ -28,6 +28,7 @@ import numpy as np
 from jaxquad._pytree import replace
 from jaxquad.attack import config as attack_config
 from jaxquad.attack import search
+from jaxquad.attack.config import AttackConfig
 from jaxquad.attack.family import Bounds, Coordinates, to_disturbance
 from jaxquad.model.params import Params
 from jaxquad.model.presets import build_params
@@ -63,10 +64,11 @@ class MinMax:
         return (v_mc + self.weight * v_pool, m), grads
 
 
-class Family(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class Family:
     """The disturbance family the min-max rounds attack: the attack config and its bounds."""
 
-    config: attack_config.AttackConfig
+    config: AttackConfig
     bounds: Bounds
 
 
