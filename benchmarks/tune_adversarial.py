@@ -3,8 +3,9 @@
 1. From ``--gains`` (default: the recommended set), the min-max rounds of
    :mod:`jaxquad.tune.adversarial` on the tune config's training batch (default
    tuning/robust_slow_adaptation.toml, ``[adversarial]`` at its defaults unless the config sets
-   it): per round the attack's worst pos_ultimate against the gains it attacked, and the Monte
-   Carlo and pool objectives after the round;
+   it): per round the attack's worst pos_ultimate on each scenario's nominal plant against the
+   gains it attacked, the Monte Carlo, pool and guard objectives after the round, and whether
+   the round's gains were kept;
 2. both gain sets under the attack of ``--attack`` (default attacks/default.toml: 16 restarts x
    20 steps of projected gradient ascent, scenario A's nominal plant) with seeds 0..``--seeds``-1
    (none of them the seeds the rounds used, which start at 1000);
@@ -30,6 +31,7 @@ from _common import SMOKE_SAMPLES, machine, parser, print_machine, smoke_tune_co
 
 ROOT = Path(__file__).resolve().parents[1]
 ROUND_SEED = 1000  # the rounds' attacks use keys from this seed: the evaluation's seeds 0..4 are others
+SCENARIO = "A"  # the nominal plant the evaluation attacks, as `jaxquad attack attacks/default.toml` does
 
 
 def main() -> int:
@@ -82,9 +84,12 @@ def main() -> int:
     tuning_s = time.perf_counter() - t0
     print(f"\n## 1. Min-max rounds from {args.gains} ({config.name}; {settings.rounds} rounds, weight "
           f"{settings.weight:g}, {tuning_s:.0f} s with compiles)\n")  # fmt: skip
-    print(table(["round", "attacked pos_ultimate (m)", "objective", "Monte Carlo objective", "pool objective", "s"],
-                [[r["round"], f"{r['attacked_pos_ultimate']:.4f}", f"{r['objective']:.4f}", f"{r['mc_objective']:.4f}",
-                  f"{r['pool_objective']:.3g}", f"{r['wall_s']:.0f}"] for r in rounds]))  # fmt: skip
+    print(table(["round", *[f"attacked pos_ultimate {s} (m)" for s in settings.scenarios], "objective",
+                 "Monte Carlo objective", "pool objective", "guard objective", "kept", "s"],
+                [[r["round"], *[f"{r['attacked_pos_ultimate'][s]:.4f}" for s in settings.scenarios],
+                  f"{r['objective']:.4f}", f"{r['mc_objective']:.4f}", f"{r['pool_objective']:.3g}",
+                  f"{r['guard_objective']:.4f}", "yes" if r["kept"] else "no", f"{r['wall_s']:.0f}"]
+                 for r in rounds]))  # fmt: skip
     gain_sets = {"start": start_gains, "adversarial": problem.space.gains(raw, problem.base)}
     args.out.mkdir(parents=True, exist_ok=True)
     header = f"min-max tuned from {args.gains}: benchmarks/tune_adversarial.py on {args.config.name}"
@@ -98,14 +103,14 @@ def main() -> int:
     worst: dict[str, list[float]] = {name: [] for name in gain_sets}
     for seed in range(args.seeds):
         for name, gains in gain_sets.items():
-            params = build_params("default", settings.scenario, config.dtype, gains=gains)
+            params = build_params("default", SCENARIO, config.dtype, gains=gains)
             found = search.gradient_ascent(params, bounds, horizon, jax.random.PRNGKey(seed), restarts, steps,
                                            search_settings.learning_rate, search_settings.surrogate, False)  # fmt: skip
             worst[name].append(found.pos_ultimate)
         print(f"seed {seed}: " + ", ".join(f"{n} {w[-1]:.4f} m" for n, w in worst.items()), flush=True)
     ratio = np.asarray(worst["adversarial"]) / np.asarray(worst["start"])
     print(f"\n## 2. Worst pos_ultimate under {args.attack.name} ({restarts} restarts x {steps} steps, scenario "
-          f"{settings.scenario}, {config.dtype}), seeds 0-{args.seeds - 1}\n")  # fmt: skip
+          f"{SCENARIO}, {config.dtype}), seeds 0-{args.seeds - 1}\n")  # fmt: skip
     print(table(["gains", *[f"seed {s}" for s in range(args.seeds)], "median"],
                 [[n, *[f"{v:.4f}" for v in w], f"{np.median(w):.4f}"] for n, w in worst.items()]
                 + [["adversarial / start", *[f"{r:.3f}" for r in ratio], f"{np.median(ratio):.3f}"]]))  # fmt: skip
@@ -114,14 +119,14 @@ def main() -> int:
     print(f"\n## 3. {args.fresh} fresh samples per scenario (seeds + {_common.FRESH_SEED_OFFSET})\n")
     print(_common.fresh_table(fresh))
 
-    nominal = build_params("default", settings.scenario, config.dtype)
+    nominal = build_params("default", SCENARIO, config.dtype)
     m, g = float(nominal.plant.m), 9.81
     thrust_max = float(np.asarray(nominal.limits.thrust_max))
     D = np.asarray(cfg.D, np.float64)
     need = m * np.linalg.norm([D[0], D[1], g + D[2]])
     tilt = float(np.degrees(np.asarray(nominal.limits.tilt_max)))
     lateral = (g - D[2]) * np.tan(np.radians(tilt))
-    print(f"\n## 4. Authority against the family's bounds (nominal plant, scenario {settings.scenario})\n")
+    print(f"\n## 4. Authority against the family's bounds (nominal plant, scenario {SCENARIO})\n")
     print(f"thrust to hold the largest disturbance: {need:.1f} N of {thrust_max:.1f} N; at the {tilt:.0f}-degree "
           f"tilt cap, less {D[2]:g} m/s^2 of vertical disturbance: {lateral:.2f} m/s^2 of horizontal authority for "
           f"{np.hypot(D[0], D[1]):.2f} m/s^2 of horizontal disturbance")  # fmt: skip

@@ -105,6 +105,23 @@ class _Refusing:
         return np.full(len(next(iter(raws.values()))), np.inf)
 
 
+class _Worse:
+    """A guard on which every gain set but ``start`` has a higher objective than ``start``."""
+
+    def __init__(self, guard, start):
+        self.guard, self.start = guard, start
+
+    def __getattr__(self, name):
+        return getattr(self.guard, name)
+
+    def values(self, raws, params):
+        def equal(k):
+            x = np.asarray(raws[k])
+            return np.all(x == np.asarray(self.start[k])[None], axis=tuple(range(1, x.ndim)))
+
+        return np.where(np.all([equal(k) for k in raws], axis=0), 1.0, 2.0)
+
+
 def test_a_hybrid_whose_steps_are_all_refused_is_cma_es_exactly(tiny):
     config, problem, guard = tiny
     settings = config.hybrid
@@ -119,14 +136,20 @@ def test_the_pool_objective_is_the_worst_members_cost(tiny):
     config, problem, _ = tiny
     config = config.model_copy(update={"adversarial": _adversarial(rounds=3)})
     fam = adversarial.family(config, problem)
-    members = [adversarial.attack(problem.space.raw(problem.base), problem, config, fam, jax.random.PRNGKey(i), False)
-               .best for i in range(2)]  # fmt: skip
-    pool = adversarial.pool_problem(problem, members, config, fam.bounds)
-    assert pool.n_samples == 3  # slots filled cyclically: members 0, 1, 0
     raw = problem.space.raw(problem.base)
+    found = [adversarial.attack(raw, problem, config, fam, s, jax.random.PRNGKey(i), False) for i, s in enumerate("AB")]
+    members = [adversarial.Member(s, f.best) for s, f in zip("AB", found, strict=True)]
+    members.append(adversarial.Member("A", members[0].x))  # the A member on B's plant would cost otherwise
+    pool = adversarial.pool_problem(problem, members, config, fam.bounds)
+    assert pool.n_samples == 6  # 3 rounds x 2 scenarios, slots filled cyclically: members 0, 1, 2, 0, 1, 2
     m = batch_metrics(problem.base, pool.params, pool.in_axes, pool.horizon)
     costs = np.asarray(sample_cost(m, problem.weights), np.float64)
-    assert costs[0] == costs[2]
+    assert costs[0] == costs[2] == costs[3] == costs[5] and costs[1] == costs[4]
+    assert costs[1] != costs[0]  # the B member flies scenario B's plant
+    alone = config.model_copy(update={"adversarial": _adversarial(rounds=3, scenarios=("B",))})
+    b_only = adversarial.pool_problem(problem, [members[1]], alone, fam.bounds)
+    m_b = batch_metrics(problem.base, b_only.params, b_only.in_axes, b_only.horizon)
+    assert np.asarray(sample_cost(m_b, problem.weights), np.float64)[0] == pytest.approx(costs[1], rel=1e-6)
     stacked = {k: v[None] for k, v in raw.items()}
     assert float(pool.values(stacked, pool.params)[0]) == pytest.approx(costs.max(), rel=1e-5)
     combined = adversarial.MinMax(problem, pool, 0.25)
@@ -150,14 +173,25 @@ def test_min_max_rounds_grow_the_pool_and_keep_one_program_per_part(tiny):
     config = config.model_copy(update={"adversarial": _adversarial()})
     start = problem.space.raw(problem.base)
     raw, value, rounds, pool = adversarial.tune(problem, guard, config, start, progress=False)
-    assert len(pool) == len(rounds) == 2
+    assert len(rounds) == 2 and [m.scenario for m in pool] == ["A", "B", "A", "B"]
     assert [r["round"] for r in rounds] == [0, 1]
     for r in rounds:
-        assert r["attacked_pos_ultimate"] > 0 and np.isfinite(r["objective"])
+        assert all(r["attacked_pos_ultimate"][s] > 0 for s in "AB") and np.isfinite(r["objective"])
         assert r["objective"] == pytest.approx(r["mc_objective"] + 1e-2 * r["pool_objective"], rel=1e-5)
+        assert r["kept"] == (r["guard_objective"] <= r["guard_limit"])
     jq.check_gains(problem.space.gains(raw, problem.base))
-    record = adversarial.member_record(pool[0])
-    assert set(record) >= {"step_amp", "pwc_values"} and json.dumps(record)
+    record = adversarial.member_record(pool[1])
+    assert record["scenario"] == "B" and set(record) >= {"step_amp", "pwc_values"} and json.dumps(record)
+
+
+def test_a_round_that_raises_the_guard_objective_keeps_its_start(tiny):
+    config, problem, guard = tiny
+    config = config.model_copy(update={"adversarial": _adversarial(rounds=2, guard_tolerance=0.0)})
+    start = problem.space.raw(problem.base)
+    raw, _, rounds, _ = adversarial.tune(problem, _Worse(guard, start), config, start, progress=False)
+    assert all(r["kept"] == (r["guard_objective"] <= 1.0) for r in rounds)
+    assert not all(r["kept"] for r in rounds)  # a round whose CMA-ES moved the gains is refused
+    assert all(np.array_equal(raw[k], start[k]) for k in start)
 
 
 def test_cli_tunes_with_the_hybrid_by_default_and_min_max_on_request(tmp_path):

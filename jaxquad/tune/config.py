@@ -50,12 +50,13 @@ range is a ``ValueError`` naming the key, before any compute.
     [adversarial]             # optional (or --adversarial): min-max rounds after the tuner
     rounds = 4                # attack the gains, add the worst case to the pool, tune again
     attack = "../attacks/default.toml"
-    scenario = "A"
+    scenarios = ["A", "B"]    # each round attacks each scenario's nominal plant
     restarts = 16             # the attack's search per round
     steps = 20
     weight = 1e-3             # of the pool's worst cost
     generations = 8           # hybrid generations per round, CMA-ES step sigma
     sigma = 0.2
+    guard_tolerance = 0.05    # a round's result is kept only if the guard objective rises by at most 5 %
 
     [baselines]               # gradient-free baselines at budget_factor x the tuner's rollouts
     budget_factor = 3.0
@@ -137,14 +138,23 @@ class AdversarialModel(_Strict):
 
     rounds: Annotated[int, pydantic.Field(ge=2)] = 4  # attack, then tune: the pool's size at the end
     attack: str = "../attacks/default.toml"  # the disturbance family and its bounds (relative to the config)
-    scenario: Literal["A", "B"] = "A"  # the nominal plant attacked
+    # the nominal plants attacked, each once per round
+    scenarios: Annotated[tuple[Literal["A", "B"], ...], pydantic.Field(min_length=1)] = ("A", "B")
     restarts: Count = 16
     steps: Count = 20
     learning_rate: Positive = 0.05
     weight: NonNegative = 1e-3  # of the pool's worst cost against the Monte Carlo mean
     generations: Count = 8  # hybrid generations per round
     sigma: Positive = 0.2  # CMA-ES's step per round (raw units)
+    guard_tolerance: NonNegative = 0.05  # a round's gains are kept if the guard objective rises by at most this
     seed: Annotated[int, pydantic.Field(ge=0)] = 0
+
+    @pydantic.field_validator("scenarios")
+    @classmethod
+    def _distinct(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(value)) != len(value):
+            raise ValueError(f"each scenario at most once, got {list(value)}")
+        return value
 
 
 class TuneConfig(_Strict):
