@@ -146,10 +146,19 @@ def test_the_pool_objective_is_the_worst_members_cost(tiny):
     costs = np.asarray(sample_cost(m, problem.weights), np.float64)
     assert costs[0] == costs[2] == costs[3] == costs[5] and costs[1] == costs[4]
     assert costs[1] != costs[0]  # the B member flies scenario B's plant
-    alone = config.model_copy(update={"adversarial": _adversarial(rounds=3, scenarios=("B",))})
-    b_only = adversarial.pool_problem(problem, [members[1]], alone, fam.bounds)
-    m_b = batch_metrics(problem.base, b_only.params, b_only.in_axes, b_only.horizon)
-    assert np.asarray(sample_cost(m_b, problem.weights), np.float64)[0] == pytest.approx(costs[1], rel=1e-6)
+    # each slot flies its member's scenario's nominal plant: per-slot leaves where A and B differ
+    nominal = {s: jq.build_params("default", s, config.dtype) for s in "AB"}
+    scenarios = [members[i % 3].scenario for i in range(6)]
+    per_slot = 0
+    for path, leaf, axis in zip(jq.leaf_paths(pool.params), jax.tree.leaves(pool.params),
+                                jax.tree.leaves(pool.in_axes, is_leaf=lambda x: x is None), strict=True):  # fmt: skip
+        if path.startswith(("disturbance", "gains")):
+            continue
+        for i, s in enumerate(scenarios):
+            expected = np.asarray(jq.get_path(nominal[s], path))
+            assert np.array_equal(np.asarray(leaf)[i] if axis == 0 else np.asarray(leaf), expected), (path, i)
+        per_slot += axis == 0
+    assert per_slot > 0
     stacked = {k: v[None] for k, v in raw.items()}
     assert float(pool.values(stacked, pool.params)[0]) == pytest.approx(costs.max(), rel=1e-5)
     combined = adversarial.MinMax(problem, pool, 0.25)
