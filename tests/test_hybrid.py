@@ -105,14 +105,11 @@ class _Refusing:
         return np.full(len(next(iter(raws.values()))), np.inf)
 
 
-class _Worse:
+@dataclasses.dataclass(frozen=True)
+class _Worse(_Refusing):
     """A guard on which every gain set but ``start`` has a higher objective than ``start``."""
 
-    def __init__(self, guard, start):
-        self.guard, self.start = guard, start
-
-    def __getattr__(self, name):
-        return getattr(self.guard, name)
+    start: dict
 
     def values(self, raws, params):
         def equal(k):

@@ -39,7 +39,7 @@ from jaxquad.model.params import Params
 from jaxquad.model.presets import build_params
 from jaxquad.tune import hybrid
 from jaxquad.tune.config import TuneConfig
-from jaxquad.tune.problem import Problem, Raw, build_problem
+from jaxquad.tune.problem import Problem, Raw, build_problem, value_of
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,7 +152,7 @@ def tune(
     key = jax.random.PRNGKey(settings.seed)
     raw, pool, history, t0 = start, [], [], time.perf_counter()
     value, problem, fam = math.inf, None, family(config, mc)
-    limit = (1.0 + settings.guard_tolerance) * _objective(guard, start)
+    limit = (1.0 + settings.guard_tolerance) * value_of(guard, start)
     for r in range(settings.rounds):
         found = {}
         for i, scenario in enumerate(settings.scenarios):
@@ -165,19 +165,14 @@ def tune(
             params = pool_batch(pool, config, fam.bounds)[0]
             problem = dataclasses.replace(problem, pool=dataclasses.replace(problem.pool, params=params))
         candidate, candidate_value, _ = hybrid.tune(problem, guard, inner, progress, start=raw, seed=settings.seed + r)
-        guard_value = _objective(guard, candidate)
+        guard_value = value_of(guard, candidate)
         kept = guard_value <= limit
-        if kept:
-            raw, value = candidate, candidate_value
-        else:  # the round's start again, its objective on the grown pool
-            value = _objective(problem, raw)
+        raw = candidate if kept else raw  # a refused round leaves its start
+        mc_value, pool_value = value_of(mc, raw), value_of(problem.pool, raw)
+        value = candidate_value if kept else mc_value + settings.weight * pool_value
         history.append({
             "round": r, "attacked_pos_ultimate": {s: f.pos_ultimate for s, f in found.items()}, "objective": value,
-            "mc_objective": _objective(mc, raw), "pool_objective": _objective(problem.pool, raw),
-            "guard_objective": guard_value, "guard_limit": limit, "kept": kept, "wall_s": time.perf_counter() - t0,
+            "mc_objective": mc_value, "pool_objective": pool_value, "guard_objective": guard_value,
+            "guard_limit": limit, "kept": kept, "wall_s": time.perf_counter() - t0,
         })  # fmt: skip
     return raw, value, history, pool
-
-
-def _objective(problem: Problem | MinMax, raw: Raw) -> float:
-    return float(problem.values({k: v[None] for k, v in raw.items()}, problem.params)[0])

@@ -60,6 +60,11 @@ class Problem:
         return sample_costs(self.space, self.base, self.in_axes, self.weights, self.horizon, copies, self.params, 0.0)
 
 
+def value_of(problem: Problem, raw: Raw) -> float:
+    """The objective of one raw gain set (``problem.values`` on a stack of one)."""
+    return float(problem.values({k: v[None] for k, v in raw.items()}, problem.params)[0])
+
+
 def reference_gains(sweep: SweepConfig, dtype: str) -> Gains:
     """The gains tuning is judged against: the train sweep's gains (gains-file layout), else Table 2."""
     return jq.table2_gains(dtype) if sweep.gains is None else gains_from_dict(sweep.gains, "train.gains", dtype)

@@ -28,7 +28,7 @@ import optax
 from tqdm.auto import tqdm
 
 from jaxquad.tune.config import TuneConfig
-from jaxquad.tune.problem import Problem, Raw
+from jaxquad.tune.problem import Problem, Raw, value_of
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -219,7 +219,7 @@ def gradient_tune(
         bar.set_postfix(objective=f"{value:.4g}", grad=f"{grad_norm:.3g}", success=f"{row['train_success']:.2f}")
         if (step + 1) % config.checkpoint_every == 0 or step + 1 == config.steps:
             save_checkpoint(out, state, history, config_hash, inputs)
-    final = float(problem.values({k: v[None] for k, v in state.raw.items()}, problem.params)[0])
+    final = value_of(problem, state.raw)
     if np.isfinite(final) and final < state.best_value:
         return state.raw, final, history
     return state.best, state.best_value, history
