@@ -9,8 +9,9 @@ program, the JAX version and the flags, so a stale entry is never used. Set
 JAX_COMPILATION_CACHE_DIR to place it elsewhere.
 
 The suite also compiles with quicker XLA settings (tests/fast_compile.py: no MLIR fusion
-emitters, backend optimisation level 0), which compile the closed loop's programs three to four
-times faster (a 64-sample float32 gradient: 3.7 s against 14.1 s on a 2-core EPYC) and run them
+emitters, backend optimisation level 0, no reshape-mover pass), which compile the closed loop's
+programs three to four times faster (a 64-sample float32 gradient: 3.7 s against 14.1 s on a
+2-core EPYC, before the reshape-mover setting took a fifth more off the gradients) and run them
 about twice as slowly: the suite's runs are short and its time is almost all compiling. The
 benchmarks, the CLI and the notebooks outside the suite keep XLA's defaults; bit-for-bit tests
 compare programs compiled alike, and the float32 rounding check runs a user's program at the

@@ -15,9 +15,10 @@ import jaxquad as jq
 from jaxquad.cli import main
 from jaxquad.io.gains_io import load_gains
 from jaxquad.tune import adversarial, baselines, hybrid
+from jaxquad.tune import problem as problem_module
 from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
-from jaxquad.tune.problem import Problem, make_problem
+from jaxquad.tune.problem import Problem, make_problem, value_of
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -117,6 +118,19 @@ class _Worse(_Refusing):
             return np.all(x == np.asarray(self.start[k])[None], axis=tuple(range(1, x.ndim)))
 
         return np.where(np.all([equal(k) for k in raws], axis=0), 1.0, 2.0)
+
+
+def test_problems_built_alike_share_their_programs_and_take_their_own_values(tiny):
+    config, problem, _ = tiny
+    heavier = dataclasses.replace(problem.weights, saturation=problem.weights.saturation * 4)
+    before = problem_module._programs.cache_info()
+    other = problem_module.build_problem(
+        problem.space, problem.base, problem.params, problem.in_axes, problem.horizon, heavier, cvar=problem.cvar
+    )
+    after = problem_module._programs.cache_info()
+    assert (after.misses, after.hits) == (before.misses, before.hits + 1)  # no new trace or compile
+    raw = problem.space.raw(problem.base)
+    assert value_of(other, raw) > value_of(problem, raw) > 0  # the weights are arguments, not constants
 
 
 def test_a_hybrid_whose_steps_are_all_refused_is_cma_es_exactly(tiny):

@@ -4,6 +4,7 @@ drawn by the sweep sampler, the objective's weights, and its compiled evaluators
 from __future__ import annotations
 
 import dataclasses
+import functools
 from functools import partial
 from typing import Any
 
@@ -123,10 +124,33 @@ def build_problem(
     offsets = smoothing_offsets(space, base, size, smoothing, jax.tree.leaves(base)[0].dtype)
     # The base gains, weights and offsets are call-time arguments, not constants of the programs:
     # runs that differ only in their values (other weights; another start where the config sets
-    # the ranges, which are constants) share compiled programs through the persistent cache.
+    # the ranges, which are constants) share compiled programs through the persistent cache, and
+    # problems built alike in one process share them in memory (_programs).
     values_in = {"base": base, "weights": weights, "offsets": offsets}
+    axes = jax.tree.flatten(in_axes, is_leaf=lambda a: a is None)
+    per_sample = sample_clip > 0 or smoothing > 0
+    value_and_grad, values = _programs(space, axes[1], tuple(axes[0]), horizon, cvar, sample_clip, truncate, per_sample)
+    value_and_grad, values = _replicated(value_and_grad, values_in), _padded(_replicated(values, values_in))
+    return Problem(space, base, params, in_axes, horizon, weights, cvar, value_and_grad, values)
+
+
+@functools.lru_cache(maxsize=32)
+def _programs(
+    space: Space,
+    treedef: Any,
+    axes: tuple,
+    horizon: Horizon,
+    cvar: float,
+    sample_clip: float,
+    truncate: float,
+    per_sample: bool,
+) -> tuple[Any, Any]:
+    """The jitted (value_and_grad, values) of a problem's static configuration (``in_axes`` as
+    its treedef and leaves), built once per process: a second problem built alike (another
+    start, other weights or samples of the same shapes) reuses their traces and executables."""
+    in_axes = jax.tree.unflatten(treedef, axes)
     fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
-    if sample_clip > 0 or smoothing > 0:
+    if per_sample:
         options = dict(cvar=cvar, sample_clip=sample_clip, truncate=truncate)
         value_and_grad = jax.jit(lambda raw, p, v: _value_and_grad(raw, p, **fixed, **v, **options))
         values = jax.jit(jax.vmap(lambda raw, p, v: _value(raw, p, **fixed, **v, cvar=cvar), (0, None, None)))
@@ -137,8 +161,7 @@ def build_problem(
 
         value_and_grad = jax.jit(jax.value_and_grad(partial(loss, truncate=truncate), has_aux=True))
         values = jax.jit(jax.vmap(lambda raw, p, v: loss(raw, p, v)[0], in_axes=(0, None, None)))
-    value_and_grad, values = _replicated(value_and_grad, values_in), _padded(_replicated(values, values_in))
-    return Problem(space, base, params, in_axes, horizon, weights, cvar, value_and_grad, values)
+    return value_and_grad, values
 
 
 def _replicated(fn: Any, values_in: dict) -> Any:
