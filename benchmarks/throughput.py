@@ -1,6 +1,7 @@
 """Throughput of the metrics-only rollout (``jq.simulate_batch``): sample-steps per second.
 
     python benchmarks/throughput.py [--quick | --smoke] [--json FILE] [--devices N] [--T SECONDS]
+                                    [--sweeps NAME ...]
 
 For each dtype (float32, float64) and batch size (1, 64, 1024, 4096, 16384): the compile time
 (first call minus a later one), the best run time of ``--repeats`` calls, sample-steps/s =
@@ -10,6 +11,12 @@ the batch is split over one JAX CPU device per core (``--devices 1`` to compare 
 device). In the same run, the NumPy vectorised implementation (tests/numpy_spec.py, float64,
 batch 1024, 0.5 s) gives the baseline of the kernel's speed-up. ``--json`` writes
 {dtype: {batch: sample-steps/s}} and "numpy_float64_1024" (sample-steps/s).
+
+``--sweeps default robust`` then runs those sweeps (``jaxquad.sweep.run``, full size) in the same
+process, each between two measurements of the kernel (float32, batch 4096), and prints each
+sweep's summary ``throughput`` as a share of the mean of the kernel figures around it: on a
+machine whose speed drifts within minutes, the kernel is measured right before and right after
+the sweep it is compared with. ``--json`` then also writes "sweeps": {name: {...}}.
 """
 
 from __future__ import annotations
@@ -31,6 +38,8 @@ def main() -> None:
     )
     parser.add_argument("--json", type=Path, help="write {dtype: {batch: sample-steps/s}} here")
     parser.add_argument("--T", type=float, default=None, help="horizon (s); default 2 (0.5 with --quick)")
+    parser.add_argument("--sweeps", nargs="*", default=[], metavar="NAME",
+                        help="sweep configs to run against the kernel (--smoke: a 4-sample default sweep)")  # fmt: skip
     args = parser.parse_args()
     _common.start(args)
     import jaxquad as jq
@@ -61,8 +70,50 @@ def main() -> None:
     if "4096" in result["float32"]:
         ratio = result["float32"]["4096"] / result["numpy_float64_1024"]
         print(f"\nfloat32 at batch 4096 / NumPy float64 at batch 1024: {ratio:.1f}x")
+    sweeps = ["default"] if args.smoke else args.sweeps
+    if sweeps:
+        kernel_size = 64 if args.smoke else 4096
+        result["sweeps"] = sweeps_against_kernel(sweeps, kernel_size, horizon, args.repeats, args.smoke)
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
+
+
+SWEEP_HEADERS = ["sweep", "kernel before", "sweep", "kernel after", "sweep / kernel", "chunks measured", "devices"]
+
+
+def sweeps_against_kernel(names: list[str], size: int, horizon, repeats: int, smoke: bool) -> dict[str, dict]:
+    """Each sweep's steady sample-steps/s (its summary's ``throughput``) against the float32
+    kernel at batch ``size``, measured just before and just after it in this process."""
+    import tempfile
+
+    import jaxquad as jq
+    from jaxquad import sweep
+
+    params, axes = _common.monte_carlo_batch(size, "float32")
+
+    def kernel() -> float:
+        _, run, _ = _common.timed(lambda: jq.simulate_batch(params, axes, horizon), repeats)
+        return size * horizon.n_steps / run
+
+    rows, out = [], {}
+    before = kernel()
+    for name in names:
+        overrides = {"n_samples": 4, "T": _common.SMOKE_T} if smoke else None
+        config = sweep.load_config(name, overrides)
+        with tempfile.TemporaryDirectory() as folder:
+            done = sweep.run(config, Path(folder) / "out", overwrite=True, progress=False, figures=False)
+        t = done.summary["throughput"]
+        after = kernel()
+        ratio = t["sample_steps_per_s"] / ((before + after) / 2)
+        out[name] = {"kernel_before": before, "sweep": t["sample_steps_per_s"], "kernel_after": after,
+                     "ratio": ratio, "measured_chunks": t["measured_chunks"], "devices": t["devices"]}  # fmt: skip
+        rows.append([name, f"{before:.3g}", f"{t['sample_steps_per_s']:.3g}", f"{after:.3g}", f"{100 * ratio:.0f} %",
+                     t["measured_chunks"], t["devices"]])  # fmt: skip
+        print(_common.table(SWEEP_HEADERS, rows[-1:]).splitlines()[-1], flush=True)
+        before = after
+    print(f"\n# sweeps against the float32 kernel at batch {size} (T = {horizon.T} s)")
+    print(_common.table(SWEEP_HEADERS, rows))
+    return out
 
 
 if __name__ == "__main__":
