@@ -148,6 +148,11 @@ def timed(fn: Callable[[], Any], repeats: int = 3) -> tuple[float, float, Any]:
     return first, best, result
 
 
+def print_row(headers: list[str], row: list[Any]) -> None:
+    """One row of :func:`table`, printed as soon as it is measured."""
+    print(table(headers, [row]).splitlines()[-1], flush=True)
+
+
 def table(headers: list[str], rows: list[list[Any]]) -> str:
     """A Markdown table."""
     lines = ["| " + " | ".join(headers) + " |", "|" + " --- |" * len(headers)]

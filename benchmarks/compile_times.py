@@ -91,7 +91,7 @@ def main() -> None:
             longest = f"{cold['longest'][1]:.1f} ({cold['longest'][0]})"
             rows.append([f"jaxquad {' '.join(argv)}", f"{cold['compile_s']:.1f}", f"{warm['compile_s']:.1f}", longest,
                          f"{cold['wall_s']:.1f}", f"{warm['wall_s']:.1f}"])  # fmt: skip
-            print(_common.table(HEADERS, rows[-1:]).splitlines()[-1], flush=True)
+            _common.print_row(HEADERS, rows[-1])
     print()
     print(_common.table(HEADERS, rows))
     if args.json:

@@ -52,12 +52,11 @@ def main() -> None:
         result[dtype] = {}
         for size in batches:
             params, axes = _common.monte_carlo_batch(size, dtype)
-            first, run, _ = _common.timed(lambda p=params, a=axes: jq.simulate_batch(p, a, horizon), args.repeats)
-            rate = size * horizon.n_steps / run
+            first, run, rate = kernel_rate(params, axes, size, horizon, args.repeats)
             result[dtype][str(size)] = rate
             rss = _common.peak_rss_mib()
             rows.append([dtype, size, f"{first - run:.2f}", f"{run:.3f}", f"{rate:.3g}", f"{rss:.0f}"])
-            print(_common.table(HEADERS, rows[-1:]).splitlines()[-1], flush=True)
+            _common.print_row(HEADERS, rows[-1])
     import compare
 
     numpy_horizon = jq.Horizon(min(horizon.T, 0.5), horizon.dt)
@@ -78,6 +77,14 @@ def main() -> None:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
 
 
+def kernel_rate(params, axes, size: int, horizon, repeats: int) -> tuple[float, float, float]:
+    """(first call, best later call, sample-steps/s of the best) of ``jq.simulate_batch``."""
+    import jaxquad as jq
+
+    first, run, _ = _common.timed(lambda: jq.simulate_batch(params, axes, horizon), repeats)
+    return first, run, size * horizon.n_steps / run
+
+
 SWEEP_HEADERS = ["sweep", "kernel before", "sweep", "kernel after", "sweep / kernel", "chunks measured", "devices"]
 
 
@@ -86,14 +93,12 @@ def sweeps_against_kernel(names: list[str], size: int, horizon, repeats: int, sm
     kernel at batch ``size``, measured just before and just after it in this process."""
     import tempfile
 
-    import jaxquad as jq
     from jaxquad import sweep
 
     params, axes = _common.monte_carlo_batch(size, "float32")
 
     def kernel() -> float:
-        _, run, _ = _common.timed(lambda: jq.simulate_batch(params, axes, horizon), repeats)
-        return size * horizon.n_steps / run
+        return kernel_rate(params, axes, size, horizon, repeats)[2]
 
     rows, out = [], {}
     before = kernel()
@@ -109,7 +114,7 @@ def sweeps_against_kernel(names: list[str], size: int, horizon, repeats: int, sm
                      "ratio": ratio, "measured_chunks": t["measured_chunks"], "devices": t["devices"]}  # fmt: skip
         rows.append([name, f"{before:.3g}", f"{t['sample_steps_per_s']:.3g}", f"{after:.3g}", f"{100 * ratio:.0f} %",
                      t["measured_chunks"], t["devices"]])  # fmt: skip
-        print(_common.table(SWEEP_HEADERS, rows[-1:]).splitlines()[-1], flush=True)
+        _common.print_row(SWEEP_HEADERS, rows[-1])
         before = after
     print(f"\n# sweeps against the float32 kernel at batch {size} (T = {horizon.T} s)")
     print(_common.table(SWEEP_HEADERS, rows))

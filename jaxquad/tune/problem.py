@@ -127,9 +127,10 @@ def build_problem(
     # the ranges, which are constants) share compiled programs through the persistent cache, and
     # problems built alike in one process share them in memory (_programs).
     values_in = {"base": base, "weights": weights, "offsets": offsets}
-    axes = jax.tree.flatten(in_axes, is_leaf=lambda a: a is None)
+    axes = tuple(layout.axes_leaves(in_axes))  # hashable, as compiled.py keys its programs
     per_sample = sample_clip > 0 or smoothing > 0
-    value_and_grad, values = _programs(space, axes[1], tuple(axes[0]), horizon, cvar, sample_clip, truncate, per_sample)
+    treedef = jax.tree.structure(params)
+    value_and_grad, values = _programs(space, treedef, axes, horizon, cvar, sample_clip, truncate, per_sample)
     value_and_grad, values = _replicated(value_and_grad, values_in), _padded(_replicated(values, values_in))
     return Problem(space, base, params, in_axes, horizon, weights, cvar, value_and_grad, values)
 
@@ -138,7 +139,7 @@ def build_problem(
 def _programs(
     space: Space,
     treedef: Any,
-    axes: tuple,
+    axes: tuple[int | None, ...],
     horizon: Horizon,
     cvar: float,
     sample_clip: float,
@@ -146,9 +147,9 @@ def _programs(
     per_sample: bool,
 ) -> tuple[Any, Any]:
     """The jitted (value_and_grad, values) of a problem's static configuration (``in_axes`` as
-    its treedef and leaves), built once per process: a second problem built alike (another
+    the parameters' treedef and its leaves), built once per process: a second problem built alike (another
     start, other weights or samples of the same shapes) reuses their traces and executables."""
-    in_axes = jax.tree.unflatten(treedef, axes)
+    in_axes = jax.tree.unflatten(treedef, list(axes))
     fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
     if per_sample:
         options = dict(cvar=cvar, sample_clip=sample_clip, truncate=truncate)
