@@ -261,9 +261,11 @@ def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
     assert main(["tune", str(tmp_path / "missing.toml"), "--out", str(out)]) == 2
     assert "missing.toml" in capsys.readouterr().err
     config_path.write_text('start = "out/cma_es_gains.toml"\n' + config_path.read_text())  # started elsewhere
-    assert main(["tune", str(config_path), "--out", str(tmp_path / "started"), "--quiet", "--no-baselines"]) == 0
+    started = ["tune", str(config_path), "--out", str(tmp_path / "started"), "--quiet", "--no-baselines", "--no-plots"]
+    assert main(started) == 0
     report = json.loads((tmp_path / "started" / "report.json").read_text())
     assert set(report["held_out"]["train_distribution/A"]) == {"table2", "start", "gradient"}
+    assert not list((tmp_path / "started").glob("*.png"))
 
 
 def test_sample_clip_caps_each_samples_relative_sensitivity(tmp_path):

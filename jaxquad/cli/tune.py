@@ -29,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=("hybrid", "adam"), help="override the config's method")
     parser.add_argument("--steps", type=options.positive, help="override the config's number of Adam steps")
     parser.add_argument("--no-baselines", action="store_true", help="skip random search and CMA-ES")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument(
         "--adversarial", action="store_true",
         help="then min-max rounds against a growing pool of worst-case disturbances (the config's [adversarial], "
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     config = config_of(args)
     options.enable_dtype(config.dtype)
     flags = dict(resume=args.resume, overwrite=args.overwrite, baselines=not args.no_baselines)
-    result = tune.run(config, args.out, **flags, progress=not args.no_progress)
+    result = tune.run(config, args.out, **flags, progress=not args.no_progress, figures=not args.no_plots)
     summary = result.report
     for key, results in summary["held_out"].items():
         print(f"\nheld-out {key}:")

@@ -12,7 +12,9 @@ import json
 import time
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from jaxquad import runtime
 from jaxquad.io.gains_io import save_gains
@@ -89,6 +91,13 @@ def check_drawn(config: TuneConfig) -> None:
             raise ValueError(f"{where}: {error}") from None
 
 
+def _write(fig: Figure | None, path: Path) -> None:
+    """Save ``fig`` (None: a figure with nothing to show, skipped) as PNG and close it."""
+    if fig is not None:
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+
 def run(
     config: TuneConfig,
     out: str | Path,
@@ -97,10 +106,12 @@ def run(
     overwrite: bool = False,
     baselines: bool = True,
     progress: bool = True,
+    figures: bool = True,
 ) -> Result:
     """Tune ``config`` into ``out``: checkpoints (``resume`` continues them exactly, ``overwrite``
     starts again), tuned_gains.toml (adversarial_gains.toml with ``[adversarial]``;
-    random_search_gains.toml, cma_es_gains.toml with ``baselines``), report.json and figures.
+    random_search_gains.toml, cma_es_gains.toml with ``baselines``), report.json and, with
+    ``figures``, the figures as PNG (closed once written, so a notebook shows only what it draws).
     Every input is checked before any compute."""
     out = Path(out)
     config_hash, digests = check_resume(config, out, resume, overwrite)
@@ -169,14 +180,15 @@ def run(
     for (label, scenario), sweep in report.held_out_sets(config).items():
         results = report.evaluate(gain_sets, sweep, config.report_samples, config.dtype, progress)
         held[f"{label}/{scenario}"] = results
-        fig = report.ecdf(results, f"{label}, scenario {scenario}: held-out pos_ultimate")
-        fig.savefig(out / f"ecdf_{label}_{scenario}.png", dpi=110, bbox_inches="tight")
-        fig = report.success_by_parameter(results, f"{label}, scenario {scenario}: held-out success")
-        if fig is not None:
-            fig.savefig(out / f"success_by_parameter_{label}_{scenario}.png", dpi=110, bbox_inches="tight")
-    curve = report.hybrid_curve(history) if name == "hybrid" else report.learning_curve(history)
-    curve.savefig(out / "learning_curve.png", dpi=110, bbox_inches="tight")
-    report.objective_vs_rollouts(curves).savefig(out / "objective_vs_rollouts.png", dpi=110, bbox_inches="tight")
+        if figures:
+            _write(report.ecdf(results, f"{label}, scenario {scenario}: held-out pos_ultimate"),
+                   out / f"ecdf_{label}_{scenario}.png")  # fmt: skip
+            _write(report.success_by_parameter(results, f"{label}, scenario {scenario}: held-out success"),
+                   out / f"success_by_parameter_{label}_{scenario}.png")  # fmt: skip
+    if figures:
+        _write(report.hybrid_curve(history) if name == "hybrid" else report.learning_curve(history),
+               out / "learning_curve.png")  # fmt: skip
+        _write(report.objective_vs_rollouts(curves), out / "objective_vs_rollouts.png")
     summary = {
         "config": config.model_dump(mode="json"),
         "methods": methods,
