@@ -22,7 +22,7 @@ from jaxquad.io.gains_io import load_gains, save_gains
 from jaxquad.sweep import load_config, sample_one
 from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
-from jaxquad.tune.problem import base_gains, make_problem, make_space, smoothing_offsets
+from jaxquad.tune.problem import _programs, base_gains, make_problem, make_space, smoothing_offsets
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
 from jaxquad.tune.train import Taken, gradient_tune, learning_rate, tuner
 
@@ -269,11 +269,15 @@ def test_cli_writes_tuned_gains_a_report_and_figures(tmp_path, capsys):
 
 
 def test_sample_clip_caps_each_samples_relative_sensitivity(tmp_path):
+    """The clip is a call-time value: problems that differ only in it share one compiled program."""
     plain = make_problem(_config(tmp_path))
     raw = plain.space.raw(plain.base)
     (value, _), grads = plain.value_and_grad(raw, plain.params)
     (same, _), loose = make_problem(_config(tmp_path, sample_clip=1e12)).value_and_grad(raw, plain.params)
+    before = _programs.cache_info()
     (_, _), tight = make_problem(_config(tmp_path, sample_clip=1e-3)).value_and_grad(raw, plain.params)
+    after = _programs.cache_info()
+    assert (after.misses, after.hits) == (before.misses, before.hits + 1)
     assert float(same) == pytest.approx(float(value), rel=1e-12)
     scale = float(optax.tree.norm(grads))
     for k in raw:  # a cap no sample reaches: the per-sample path gives the shared-gains gradient

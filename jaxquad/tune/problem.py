@@ -122,15 +122,17 @@ def build_problem(
     its compiled objective and gradient (the options as in a tune config)."""
     size = layout.batch_size(params, in_axes)
     offsets = smoothing_offsets(space, base, size, smoothing, jax.tree.leaves(base)[0].dtype)
-    # The base gains, weights and offsets are call-time arguments, not constants of the programs:
-    # runs that differ only in their values (other weights; another start where the config sets
-    # the ranges, which are constants) share compiled programs through the persistent cache, and
-    # problems built alike in one process share them in memory (_programs).
+    # The base gains, weights, offsets and sample clip are call-time arguments, not constants of
+    # the programs: runs that differ only in their values (other weights or clip; another start
+    # where the config sets the ranges, which are constants) share compiled programs through the
+    # persistent cache, and problems built alike in one process share them in memory (_programs).
     values_in = {"base": base, "weights": weights, "offsets": offsets}
-    axes = tuple(layout.axes_leaves(in_axes))  # hashable, as compiled.py keys its programs
     per_sample = sample_clip > 0 or smoothing > 0
+    if per_sample:
+        values_in["clip"] = jnp.asarray(sample_clip, jax.tree.leaves(base)[0].dtype)
+    axes = tuple(layout.axes_leaves(in_axes))  # hashable, as compiled.py keys its programs
     treedef = jax.tree.structure(params)
-    value_and_grad, values = _programs(space, treedef, axes, horizon, cvar, sample_clip, truncate, per_sample)
+    value_and_grad, values = _programs(space, treedef, axes, horizon, cvar, truncate, per_sample)
     value_and_grad, values = _replicated(value_and_grad, values_in), _padded(_replicated(values, values_in))
     return Problem(space, base, params, in_axes, horizon, weights, cvar, value_and_grad, values)
 
@@ -142,7 +144,6 @@ def _programs(
     axes: tuple[int | None, ...],
     horizon: Horizon,
     cvar: float,
-    sample_clip: float,
     truncate: float,
     per_sample: bool,
 ) -> tuple[Any, Any]:
@@ -152,9 +153,12 @@ def _programs(
     in_axes = jax.tree.unflatten(treedef, list(axes))
     fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
     if per_sample:
-        options = dict(cvar=cvar, sample_clip=sample_clip, truncate=truncate)
-        value_and_grad = jax.jit(lambda raw, p, v: _value_and_grad(raw, p, **fixed, **v, **options))
-        values = jax.jit(jax.vmap(lambda raw, p, v: _value(raw, p, **fixed, **v, cvar=cvar), (0, None, None)))
+        value_and_grad = jax.jit(lambda raw, p, v: _value_and_grad(raw, p, **fixed, **v, cvar=cvar, truncate=truncate))
+
+        def value(raw: Raw, p: Params, v: dict) -> jax.Array:
+            return _value(raw, p, **fixed, base=v["base"], weights=v["weights"], offsets=v["offsets"], cvar=cvar)
+
+        values = jax.jit(jax.vmap(value, (0, None, None)))
     else:  # shared gains: the same numbers, summed in the order that produced gains/robust_tuned.toml
 
         def loss(raw: Raw, p: Params, v: dict, truncate: float = 0.0):
@@ -221,11 +225,11 @@ def _value(raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, 
 
 
 def _value_and_grad(
-    raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, offsets, cvar, sample_clip, truncate
+    raw: Raw, params: Params, *, space, base, in_axes, weights, horizon, offsets, clip, cvar, truncate
 ) -> tuple[tuple[jax.Array, Any], Raw]:
     """((objective, metrics), gradient) of the raw gains, from every sample's own gradient g_i
     (one reverse pass through a copy of the gains per sample). The gradient is the objective's,
-    sum_i w_i g_i with w_i = d objective / d J_i, except that with ``sample_clip`` = k > 0 each
+    sum_i w_i g_i with w_i = d objective / d J_i, except that with the sample clip ``clip`` = k > 0 each
     g_i is scaled down to |g_i| <= k J_i: a sample's relative sensitivity |d log J_i / d raw|
     is capped at k, so the few samples whose gradient explodes through a chaotic stretch of
     their rollout (norms of 1e5-1e15 at costs of order 1) cannot steer the step."""
@@ -237,10 +241,9 @@ def _value_and_grad(
 
     per_sample, (costs, m) = jax.grad(total, has_aux=True)(_perturbed(raw, offsets))
     value, weight = jax.value_and_grad(aggregate)(costs, cvar)
-    if sample_clip > 0:
-        norm = jnp.sqrt(sum(jnp.sum(g.reshape(size, -1) ** 2, axis=1) for g in per_sample.values()))
-        cap = sample_clip * costs
-        weight = weight * jnp.where(norm > cap, cap / norm, 1.0)
+    norm = jnp.sqrt(sum(jnp.sum(g.reshape(size, -1) ** 2, axis=1) for g in per_sample.values()))
+    cap = clip * costs  # clip = 0: no cap, each w_i times exactly 1
+    weight = weight * jnp.where((clip > 0) & (norm > cap), cap / norm, 1.0)
     return (value, m), {k: jnp.tensordot(weight, g, axes=1) for k, g in per_sample.items()}
 
 
