@@ -253,6 +253,13 @@ FIGURES = {
 }
 
 
+def save_figure(fig: Figure | None, path: str | Path) -> None:
+    """Write ``fig`` as PNG and close it (None: a figure with nothing to show, skipped)."""
+    if fig is not None:
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+
 def save_run_figures(a: dict, m: dict, out: str | Path, title: str, names: dict[str, str] | None = None) -> list[Path]:
     """Write every figure of a run as PNG; ``names`` maps figure keys to file stems."""
     out = Path(out)
@@ -261,7 +268,6 @@ def save_run_figures(a: dict, m: dict, out: str | Path, title: str, names: dict[
     for key, make in FIGURES.items():
         fig = make(a, m, f"{title}: {key.replace('_', ' ')}")
         path = out / f"{(names or {}).get(key, key)}.png"
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        save_figure(fig, path)
         written.append(path)
     return written

@@ -12,14 +12,13 @@ import json
 import time
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.figure import Figure
 
 from jaxquad import runtime
 from jaxquad.io.gains_io import save_gains
 from jaxquad.io.out_dir import check_out
 from jaxquad.model.params import Gains
+from jaxquad.plots import save_figure
 from jaxquad.sweep.loading import load_config
 from jaxquad.sweep.sampling import check_samples
 from jaxquad.tune import adversarial, hybrid, inputs, report
@@ -89,13 +88,6 @@ def check_drawn(config: TuneConfig) -> None:
             check_samples(sweep, count)
         except ValueError as error:
             raise ValueError(f"{where}: {error}") from None
-
-
-def _write(fig: Figure | None, path: Path) -> None:
-    """Save ``fig`` (None: a figure with nothing to show, skipped) as PNG and close it."""
-    if fig is not None:
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
 
 
 def run(
@@ -181,14 +173,14 @@ def run(
         results = report.evaluate(gain_sets, sweep, config.report_samples, config.dtype, progress)
         held[f"{label}/{scenario}"] = results
         if figures:
-            _write(report.ecdf(results, f"{label}, scenario {scenario}: held-out pos_ultimate"),
-                   out / f"ecdf_{label}_{scenario}.png")  # fmt: skip
-            _write(report.success_by_parameter(results, f"{label}, scenario {scenario}: held-out success"),
-                   out / f"success_by_parameter_{label}_{scenario}.png")  # fmt: skip
+            save_figure(report.ecdf(results, f"{label}, scenario {scenario}: held-out pos_ultimate"),
+                        out / f"ecdf_{label}_{scenario}.png")  # fmt: skip
+            save_figure(report.success_by_parameter(results, f"{label}, scenario {scenario}: held-out success"),
+                        out / f"success_by_parameter_{label}_{scenario}.png")  # fmt: skip
     if figures:
-        _write(report.hybrid_curve(history) if name == "hybrid" else report.learning_curve(history),
-               out / "learning_curve.png")  # fmt: skip
-        _write(report.objective_vs_rollouts(curves), out / "objective_vs_rollouts.png")
+        save_figure(report.hybrid_curve(history) if name == "hybrid" else report.learning_curve(history),
+                    out / "learning_curve.png")  # fmt: skip
+        save_figure(report.objective_vs_rollouts(curves), out / "objective_vs_rollouts.png")
     summary = {
         "config": config.model_dump(mode="json"),
         "methods": methods,

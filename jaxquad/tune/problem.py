@@ -120,8 +120,8 @@ def build_problem(
 ) -> Problem:
     """The problem of tuning ``space`` from ``base`` on the batch ``params`` (``in_axes``):
     its compiled objective and gradient (the options as in a tune config)."""
-    size = layout.batch_size(params, in_axes)
-    offsets = smoothing_offsets(space, base, size, smoothing, jax.tree.leaves(base)[0].dtype)
+    size, dtype = layout.batch_size(params, in_axes), jax.tree.leaves(base)[0].dtype
+    offsets = smoothing_offsets(space, base, size, smoothing, dtype)
     # The base gains, weights, offsets and sample clip are call-time arguments, not constants of
     # the programs: runs that differ only in their values (other weights or clip; another start
     # where the config sets the ranges, which are constants) share compiled programs through the
@@ -129,7 +129,7 @@ def build_problem(
     values_in = {"base": base, "weights": weights, "offsets": offsets}
     per_sample = sample_clip > 0 or smoothing > 0
     if per_sample:
-        values_in["clip"] = jnp.asarray(sample_clip, jax.tree.leaves(base)[0].dtype)
+        values_in["clip"] = jnp.asarray(sample_clip, dtype)
     axes = tuple(layout.axes_leaves(in_axes))  # hashable, as compiled.py keys its programs
     treedef = jax.tree.structure(params)
     value_and_grad, values = _programs(space, treedef, axes, horizon, cvar, truncate, per_sample)
