@@ -21,7 +21,7 @@ suite at the defaults.
 Every process of the suite runs on one CPU device unless its test asks for more
 (helpers.env_with_devices): on a CPU each device compiles its own copy of a program, so the
 command line's one device per core would double the compile time of every CLI test and
-notebook. Several devices are tested on purpose: test_sweep_cli.py (4), test_gradients.py (2)
+notebook. Several devices are tested on purpose: test_sweep_cli.py (2), test_gradients.py (2)
 and test_distributed.py (2 processes, the command line's own count).
 """
 

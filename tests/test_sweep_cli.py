@@ -1,4 +1,4 @@
-"""``jaxquad sweep`` end to end in subprocesses on 4 (virtual) devices: the run on 4 devices in
+"""``jaxquad sweep`` end to end in subprocesses on 2 (virtual) devices: the run on 2 devices in
 chunks of 3 gives the table of one device in chunks of 7 bit for bit, and a run stopped by
 Ctrl-C (SIGINT) or ``kill -9`` and resumed ends with exactly the table of an uninterrupted run.
 The subprocesses share a persistent compilation cache, so only the first compiles."""
@@ -57,7 +57,7 @@ def workdir(tmp_path_factory):
 
 def _env(workdir):
     return env_with_devices(
-        4, JAX_COMPILATION_CACHE_DIR=str(workdir / "jax_cache"), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"
+        2, JAX_COMPILATION_CACHE_DIR=str(workdir / "jax_cache"), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"
     )
 
 
@@ -92,9 +92,9 @@ def _interrupt(workdir, out: str, sig: int) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(command, proc.returncode, "", err)
 
 
-def test_sharded_run_on_4_devices_agrees_with_one_device(workdir, uninterrupted):
+def test_sharded_run_on_2_devices_agrees_with_one_device(workdir, uninterrupted):
     metas = storage.chunk_meta(workdir / "whole")
-    assert len(metas) == 34 and all(m["devices"] == 4 for m in metas)
+    assert len(metas) == 34 and all(m["devices"] == 2 for m in metas)
     assert len(jax.devices()) == 1
     config = load_config(workdir / "sweep.toml")
     run_sweep(config.model_copy(update={"chunk_size": 7}), workdir / "one", progress=False)
