@@ -86,8 +86,8 @@ def test_truncated_gradients_keep_values_and_cut_only_across_segments():
     (g_full, m_full), (g_long, m_long), (g_cut, m_cut) = (grad(p, t) for t in (0.0, 10.0, 0.1))
     for a, b in zip(jax.tree.leaves((m_full, m_full)), jax.tree.leaves((m_long, m_cut)), strict=True):
         np.testing.assert_array_equal(a, b)
-    for a, b in zip(jax.tree.leaves(g_full), jax.tree.leaves(g_long), strict=True):  # two programs: rounding apart
-        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-300)
+    for a, b in zip(jax.tree.leaves(g_full), jax.tree.leaves(g_long), strict=True):  # the same program
+        np.testing.assert_array_equal(b, a)
     full, cut = (float(jnp.linalg.norm(g.initial.p)) for g in (g_full, g_cut))
     assert np.isfinite(cut) and cut < 0.9 * full
 
