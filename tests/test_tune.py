@@ -339,7 +339,7 @@ def test_start_gains_file_is_where_tuning_begins(tmp_path):
         np.testing.assert_array_equal(got, want)
     gamma = dict(zip(started.space.paths, started.space.ranges, strict=True))["position.gamma"]
     assert gamma.lo == pytest.approx((0.002 / 10,)) and gamma.hi == pytest.approx((0.02,))  # ranges follow the start
-    (value, _), _ = started.value_and_grad(started.space.raw(started.base), started.params)
+    value = started.values({k: v[None] for k, v in started.space.raw(started.base).items()}, started.params)[0]
     m = batch_metrics(slowed, started.params, started.in_axes, started.horizon, False)
     assert float(value) == pytest.approx(float(jnp.mean(sample_cost(m, started.weights))), rel=1e-9)
     with pytest.raises(ValueError, match="start = 'nowhere.toml': no such gains file"):
