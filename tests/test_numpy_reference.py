@@ -31,27 +31,24 @@ def test_initial_state_and_vector_field_agree(preset, scenario):
         np.testing.assert_allclose(ours, theirs, rtol=1e-11, atol=1e-10)
 
 
-def _both_presets(scenario: str) -> dict:
-    """numpy_spec's parameters of both presets as one batch of two samples (default, paper): a
-    batched entry where the presets differ, so that one NumPy loop flies both."""
+def _all_presets(scenario: str) -> dict:
+    """numpy_spec's parameters of every preset as one batch, a sample per preset (in jq.PRESETS'
+    order): batched entries where the presets differ, so that one NumPy loop flies them all."""
     P = [numpy_spec.params(preset, scenario) for preset in jq.PRESETS]
-    same = {k: isinstance(v, str) or np.array_equal(v, P[1][k]) for k, v in P[0].items()}
+    same = {k: isinstance(v, str) or all(np.array_equal(v, p[k]) for p in P) for k, v in P[0].items()}
     return {k: P[0][k] if s else np.stack([np.asarray(p[k], float) for p in P]) for k, s in same.items()}
 
 
 @pytest.mark.parametrize("scenario", jq.SCENARIOS)
 def test_metrics_of_a_run_agree(scenario):
     T = 6.0  # past every step onset of scenario A
-    assert jq.PRESETS == ("default", "paper")
-    theirs = numpy_spec.simulate(_both_presets(scenario), B=2, T=T, dt=1e-3)
+    theirs = numpy_spec.simulate(_all_presets(scenario), B=len(jq.PRESETS), T=T, dt=1e-3)
     for i, preset in enumerate(jq.PRESETS):
         ours = jq.simulate_metrics(jq.make(preset, scenario), jq.Horizon(T, 1e-3))
         # The paper preset diverges: rounding differences (summation order) grow with the error,
         # so its runs agree to the six digits docs/model.md reports for two implementations.
         rel = 1e-6 if preset == "paper" else 1e-9
         for name in ("pos_rmse", "yaw_rmse", "pos_max", "sat_fraction"):
-            assert float(getattr(ours, name)) == pytest.approx(float(theirs[name][i]), rel=rel, abs=1e-12), (
-                preset,
-                name,
-            )
+            expected = pytest.approx(float(theirs[name][i]), rel=rel, abs=1e-12)
+            assert float(getattr(ours, name)) == expected, (preset, name)
         assert bool(ours.diverged) == bool(theirs["diverged"][i])
