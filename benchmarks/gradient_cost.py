@@ -13,7 +13,11 @@ pos_ultimate_smooth, through ``jq.simulate_batch``. Two cases:
   step amplitudes (the attack's and a sensitivity study's case).
 
 The gradient is ``jax.value_and_grad`` of that function, which runs the rollout's discrete
-adjoint (jaxquad.sim.adjoint). Every (case, pass) is measured in its own Python process, so each
+adjoint (jaxquad.sim.adjoint). Each pass also reports XLA's own count (``cost_analysis``) of the
+arithmetic and memory traffic of its compiled program per sample-step: XLA counts a loop's body
+once, so this is one step's work (the gradient's: its forward step, the recomputed step and its
+transpose, and with checkpoints the segment's recomputation), and the ratio of the counts is the
+gradient's cost at the forward pass's efficiency. Every (case, pass) is measured in its own Python process, so each
 peak resident memory (``ru_maxrss``) is its own; the process's memory before compiling (JAX and
 the batch) is reported apart. ``--check`` also compares, in float64 over the same horizon, the
 adjoint gradient of both scenarios with JAX's reverse mode through the plain scan
@@ -63,6 +67,7 @@ def measure(case: str, kind: str, samples: int, T: float, dtype: str, repeats: i
     import jax.numpy as jnp
 
     import jaxquad as jq
+    from jaxquad.sim import compiled
 
     horizon = jq.Horizon(T, 1e-3)
     params, axes = _common.monte_carlo_batch(samples, dtype)
@@ -72,7 +77,13 @@ def measure(case: str, kind: str, samples: int, T: float, dtype: str, repeats: i
     first, run, out = _common.timed(lambda: fn(wrt, params), repeats)
     value = out if kind == "forward" else out[0]
     finite = kind == "forward" or all(bool(jnp.all(jnp.isfinite(g))) for g in jax.tree.leaves(out[1]))
+    cost = fn.lower(wrt, params).compile().cost_analysis()  # the program just run, from jit's cache
+    cost = cost[0] if isinstance(cost, list) else cost
+    block = compiled.split(samples, len(jax.devices()))[1]  # the samples each loop body runs
     return {
+        # XLA's own count for the program, whose loops it counts once: a step's work for the block
+        "xla_flops_per_sample_step": cost.get("flops", 0.0) / block,
+        "xla_bytes_per_sample_step": cost.get("bytes accessed", 0.0) / block,
         "compile_s": first - run,
         "run_s": run,
         "rss_before_mib": before,
@@ -155,12 +166,15 @@ def main() -> None:
         fwd, grad = passes["forward"], passes["gradient"]
         passes["ratio_run"] = grad["run_s"] / fwd["run_s"]
         passes["ratio_peak_rss"] = grad["peak_rss_mib"] / fwd["peak_rss_mib"]
+        passes["ratio_xla_flops"] = grad["xla_flops_per_sample_step"] / fwd["xla_flops_per_sample_step"]
+        passes["ratio_xla_bytes"] = grad["xla_bytes_per_sample_step"] / fwd["xla_bytes_per_sample_step"]
         results["cases"][case] = passes
         for kind in ("forward", "gradient"):
             r = passes[kind]
             rate = samples * steps / r["run_s"]
             rows.append([case, kind, f"{r['compile_s']:.1f}", f"{r['run_s']:.2f}", f"{rate:.3g}",
                          f"{r['rss_before_mib']:.0f}", f"{r['peak_rss_mib']:.0f}",
+                         f"{r['xla_flops_per_sample_step']:.3g}", f"{r['xla_bytes_per_sample_step']:.3g}",
                          f"{passes['ratio_run']:.2f}" if kind == "gradient" else ""])  # fmt: skip
         print(_common.table(HEADERS, rows[-2:]).split("\n", 2)[2], flush=True)
     print()
@@ -168,7 +182,8 @@ def main() -> None:
     for case, passes in results["cases"].items():
         print(f"{case}: gradient / forward {passes['ratio_run']:.2f}x run time, {passes['ratio_peak_rss']:.2f}x "
               f"peak RSS; gradient finite: {passes['gradient']['finite_gradient']}; "
-              f"{passes['forward']['devices']} devices")  # fmt: skip
+              f"{passes['forward']['devices']} devices; by XLA's count {passes['ratio_xla_flops']:.2f}x the "
+              f"arithmetic and {passes['ratio_xla_bytes']:.2f}x the memory traffic")  # fmt: skip
     if args.check:
         import jax
 
@@ -182,7 +197,7 @@ def main() -> None:
 
 
 HEADERS = ["case", "pass", "compile (s)", "run (s)", "sample-steps/s", "RSS before (MiB)", "peak RSS (MiB)",
-           "gradient / forward"]  # fmt: skip
+           "XLA flop / sample-step", "XLA bytes / sample-step", "gradient / forward"]  # fmt: skip
 
 if __name__ == "__main__":
     main()
