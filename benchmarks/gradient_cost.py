@@ -17,10 +17,12 @@ adjoint (jaxquad.sim.adjoint). Each pass also reports XLA's own count (``cost_an
 arithmetic and memory traffic of its compiled program per sample-step: XLA counts a loop's body
 once, so this is one step's work (the gradient's: its forward step, the recomputed step and its
 transpose, and with checkpoints the segment's recomputation), and the ratio of the counts is the
-gradient's cost at the forward pass's efficiency. Every (case, pass) is measured in its own Python process, so each
-peak resident memory (``ru_maxrss``) is its own; the process's memory before compiling (JAX and
-the batch) is reported apart. ``--check`` also compares, in float64 over the same horizon, the
-adjoint gradient of both scenarios with JAX's reverse mode through the plain scan
+gradient's cost at the forward pass's efficiency.
+
+Every (case, pass) is measured in its own Python process, so each peak resident memory
+(``ru_maxrss``) is its own; the process's memory before compiling (JAX and the batch) is
+reported apart. ``--check`` also compares, in float64 over the same horizon, the adjoint
+gradient of both scenarios with JAX's reverse mode through the plain scan
 (``rollout.plain_metrics_rollout``, every step's residuals stored) on a few runs.
 """
 

@@ -74,7 +74,8 @@ def rollout(
     """The carry after ``n`` steps, ``forward(params, carry, jnp.arange(n), False)[0]``, differentiable in
     ``params`` and ``carry`` through the discrete adjoint of ``step`` (which must give the same
     map as ``forward`` for a sample that is not frozen); ``truncate`` > 0 cuts the state's
-    cotangent every ``truncate`` steps."""
+    cotangent every ``truncate`` steps (``truncate`` >= ``n`` cuts nothing: the untruncated program)."""
+    truncate = truncate if truncate < n else 0
     leaves, treedef = jax.tree.flatten(params)
     # JAX may trace fwd and bwd after this call returns: trace them under the caller's rank promotion.
     same_promotion = jax.numpy_rank_promotion(jax.config.jax_numpy_rank_promotion)

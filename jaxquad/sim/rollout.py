@@ -215,7 +215,6 @@ def metrics_rollout(
     forward = partial(_forward, horizon=horizon, unroll=unroll)
     step = partial(_adjoint_step, horizon=horizon)
     cut = int(round(truncate / horizon.dt)) if truncate > 0 else 0
-    cut = cut if cut < n else 0  # a segment as long as the run cuts nothing: the untruncated program
     x, acc, frozen = adjoint.rollout(params, (x, acc, frozen), n, forward, step, cut, adjoint_memory)
     return _final_sample(params, horizon, (x, acc, frozen, _stage_inputs(params, horizon, jnp.asarray(n))))[0]
 

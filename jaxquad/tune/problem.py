@@ -148,8 +148,9 @@ def _programs(
     per_sample: bool,
 ) -> tuple[Any, Any]:
     """The jitted (value_and_grad, values) of a problem's static configuration (``in_axes`` as
-    the parameters' treedef and its leaves), built once per process: a second problem built alike (another
-    start, other weights or samples of the same shapes) reuses their traces and executables."""
+    the parameters' treedef and its leaves), built once per process: a second problem built
+    alike (another start, other weights, clip or samples of the same shapes) reuses their traces
+    and executables."""
     in_axes = jax.tree.unflatten(treedef, list(axes))
     fixed = dict(space=space, in_axes=in_axes, horizon=horizon)
     if per_sample:
