@@ -21,15 +21,21 @@ gradient's cost at the forward pass's efficiency.
 
 Every (case, pass) is measured in its own Python process, so each peak resident memory
 (``ru_maxrss``) is its own; the process's memory before compiling (JAX and the batch) is
-reported apart. ``--check`` also compares, in float64 over the same horizon, the adjoint
-gradient of both scenarios with JAX's reverse mode through the plain scan
-(``rollout.plain_metrics_rollout``, every step's residuals stored) on a few runs.
+reported apart. The run times of the two processes are minutes apart, and this machine's speed
+can change by 1.8x within minutes, so the gradient's process then also compiles the forward pass
+and runs the two alternately (``PAIRS`` times, after its peak memory is read): the ratio of each
+adjacent pair, whose median is the "paired" column, is measured at one speed.
+
+``--check`` also compares, in float64 over the same horizon, the adjoint gradient of both
+scenarios with JAX's reverse mode through the plain scan (``rollout.plain_metrics_rollout``,
+every step's residuals stored) on a few runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 import time
@@ -82,7 +88,7 @@ def measure(case: str, kind: str, samples: int, T: float, dtype: str, repeats: i
     cost = fn.lower(wrt, params).compile().cost_analysis()  # the program just run, from jit's cache
     cost = cost[0] if isinstance(cost, list) else cost
     block = compiled.split(samples, len(jax.devices()))[1]  # the samples each loop body runs
-    return {
+    result = {
         # XLA's own count for the program, whose loops it counts once: a step's work for the block
         "xla_flops_per_sample_step": cost.get("flops", 0.0) / block,
         "xla_bytes_per_sample_step": cost.get("bytes accessed", 0.0) / block,
@@ -94,6 +100,28 @@ def measure(case: str, kind: str, samples: int, T: float, dtype: str, repeats: i
         "finite_gradient": finite,
         "devices": len(jax.devices()),
     }
+    if kind == "gradient":
+        result["paired"] = _paired(jax.jit(objective), fn, wrt, params)
+    return result
+
+
+PAIRS = 5  # forward and gradient runs alternated in the gradient's process
+
+
+def _paired(forward, gradient, wrt, params) -> dict:
+    """``PAIRS`` runs of ``forward`` and ``gradient`` (both compiled first), alternated: their
+    times (s) and the ratio of each adjacent pair."""
+    import jax
+
+    def once(fn) -> float:
+        start = time.perf_counter()
+        jax.block_until_ready(fn(wrt, params))
+        return time.perf_counter() - start
+
+    once(forward), once(gradient)  # compiled (the gradient already is) and warm
+    times = [(once(forward), once(gradient)) for _ in range(PAIRS)]
+    return {"forward_s": [f for f, _ in times], "gradient_s": [g for _, g in times],
+            "ratios": [g / f for f, g in times]}  # fmt: skip
 
 
 def check(T: float, runs: int = 3) -> list[dict]:
@@ -167,6 +195,7 @@ def main() -> None:
             passes[kind] = json.loads(done.stdout.strip().splitlines()[-1])
         fwd, grad = passes["forward"], passes["gradient"]
         passes["ratio_run"] = grad["run_s"] / fwd["run_s"]
+        passes["ratio_paired"] = statistics.median(grad["paired"]["ratios"])
         passes["ratio_peak_rss"] = grad["peak_rss_mib"] / fwd["peak_rss_mib"]
         passes["ratio_xla_flops"] = grad["xla_flops_per_sample_step"] / fwd["xla_flops_per_sample_step"]
         passes["ratio_xla_bytes"] = grad["xla_bytes_per_sample_step"] / fwd["xla_bytes_per_sample_step"]
@@ -177,12 +206,14 @@ def main() -> None:
             rows.append([case, kind, f"{r['compile_s']:.1f}", f"{r['run_s']:.2f}", f"{rate:.3g}",
                          f"{r['rss_before_mib']:.0f}", f"{r['peak_rss_mib']:.0f}",
                          f"{r['xla_flops_per_sample_step']:.3g}", f"{r['xla_bytes_per_sample_step']:.3g}",
-                         f"{passes['ratio_run']:.2f}" if kind == "gradient" else ""])  # fmt: skip
+                         f"{passes['ratio_run']:.2f}" if kind == "gradient" else "",
+                         _paired_cell(grad["paired"]["ratios"]) if kind == "gradient" else ""])  # fmt: skip
         print(_common.table(HEADERS, rows[-2:]).split("\n", 2)[2], flush=True)
     print()
     print(_common.table(HEADERS, rows))
     for case, passes in results["cases"].items():
-        print(f"{case}: gradient / forward {passes['ratio_run']:.2f}x run time, {passes['ratio_peak_rss']:.2f}x "
+        print(f"{case}: gradient / forward {passes['ratio_run']:.2f}x run time ({passes['ratio_paired']:.2f}x "
+              f"paired), {passes['ratio_peak_rss']:.2f}x "
               f"peak RSS; gradient finite: {passes['gradient']['finite_gradient']}; "
               f"{passes['forward']['devices']} devices; by XLA's count {passes['ratio_xla_flops']:.2f}x the "
               f"arithmetic and {passes['ratio_xla_bytes']:.2f}x the memory traffic")  # fmt: skip
@@ -199,7 +230,13 @@ def main() -> None:
 
 
 HEADERS = ["case", "pass", "compile (s)", "run (s)", "sample-steps/s", "RSS before (MiB)", "peak RSS (MiB)",
-           "XLA flop / sample-step", "XLA bytes / sample-step", "gradient / forward"]  # fmt: skip
+           "XLA flop / sample-step", "XLA bytes / sample-step", "gradient / forward",
+           "paired: median (range)"]  # fmt: skip
+
+
+def _paired_cell(ratios: list[float]) -> str:
+    return f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
+
 
 if __name__ == "__main__":
     main()
