@@ -145,21 +145,22 @@ def test_a_hybrid_whose_steps_are_all_refused_is_cma_es_exactly(tiny):
 
 def test_the_pool_objective_is_the_worst_members_cost(tiny):
     config, problem, _ = tiny
-    config = config.model_copy(update={"adversarial": _adversarial(rounds=3)})
+    # 2 rounds, as in test_min_max_rounds_grow_the_pool_and_keep_one_program_per_part: one pool program for both
+    config = config.model_copy(update={"adversarial": _adversarial(rounds=2)})
     fam = adversarial.family(config, problem)
     raw = problem.space.raw(problem.base)
     found = [adversarial.attack(raw, problem, config, fam, s, jax.random.PRNGKey(i), False) for i, s in enumerate("AB")]
     members = [adversarial.Member(s, f.best) for s, f in zip("AB", found, strict=True)]
     members.append(adversarial.Member("A", members[0].x))  # the A member on B's plant would cost otherwise
     pool = adversarial.pool_problem(problem, members, config, fam.bounds)
-    assert pool.n_samples == 6  # 3 rounds x 2 scenarios, slots filled cyclically: members 0, 1, 2, 0, 1, 2
+    assert pool.n_samples == 4  # 2 rounds x 2 scenarios, slots filled cyclically: members 0, 1, 2, 0
     m = batch_metrics(problem.base, pool.params, pool.in_axes, pool.horizon)
     costs = np.asarray(sample_cost(m, problem.weights), np.float64)
-    assert costs[0] == costs[2] == costs[3] == costs[5] and costs[1] == costs[4]
+    assert costs[0] == costs[2] == costs[3]  # member 0, its copy 2, and member 0 again in the slot after the last
     assert costs[1] != costs[0]  # the B member flies scenario B's plant
     # each slot flies its member's scenario's nominal plant: per-slot leaves where A and B differ
     nominal = {s: jq.build_params("default", s, config.dtype) for s in "AB"}
-    scenarios = [members[i % 3].scenario for i in range(6)]
+    scenarios = [members[i % 3].scenario for i in range(4)]
     per_slot = 0
     for path, leaf, axis in zip(jq.leaf_paths(pool.params), jax.tree.leaves(pool.params),
                                 jax.tree.leaves(pool.in_axes, is_leaf=lambda x: x is None), strict=True):  # fmt: skip
