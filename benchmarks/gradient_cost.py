@@ -118,7 +118,8 @@ def _paired(forward, gradient, wrt, params) -> dict:
         jax.block_until_ready(fn(wrt, params))
         return time.perf_counter() - start
 
-    once(forward), once(gradient)  # compiled (the gradient already is) and warm
+    once(forward)  # compiled here (the gradient already is)
+    once(gradient)
     times = [(once(forward), once(gradient)) for _ in range(PAIRS)]
     return {"forward_s": [f for f, _ in times], "gradient_s": [g for _, g in times],
             "ratios": [g / f for f, g in times]}  # fmt: skip
@@ -230,11 +231,12 @@ def main() -> None:
 
 
 HEADERS = ["case", "pass", "compile (s)", "run (s)", "sample-steps/s", "RSS before (MiB)", "peak RSS (MiB)",
-           "XLA flop / sample-step", "XLA bytes / sample-step", "gradient / forward",
+           "XLA flop / sample-step", "XLA bytes / sample-step", "gradient / forward (two processes)",
            "paired: median (range)"]  # fmt: skip
 
 
 def _paired_cell(ratios: list[float]) -> str:
+    """The table's cell for the paired ratios: median (min-max)."""
     return f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
 
 
