@@ -42,7 +42,9 @@ from jax.custom_derivatives import SymbolicZero
 
 from jaxquad.sim import metrics
 
-MEMORY = 1 << 30  # bytes of stored carries allowed before the forward pass stores only checkpoints
+# Bytes of stored carries allowed (over all devices) before the forward pass stores only checkpoints:
+# 256 runs x 20 s fit, and storing them is about 11 % faster than recomputing segments (RESULTS.md §0m).
+MEMORY = 1 << 31
 
 Carry = tuple[jax.Array, Any, jax.Array]  # (x, accumulator, frozen)
 Forward = Callable[[Any, Carry, jax.Array, bool], tuple[Carry, Any]]
