@@ -201,6 +201,8 @@ def main() -> None:
         passes["ratio_xla_flops"] = grad["xla_flops_per_sample_step"] / fwd["xla_flops_per_sample_step"]
         passes["ratio_xla_bytes"] = grad["xla_bytes_per_sample_step"] / fwd["xla_bytes_per_sample_step"]
         results["cases"][case] = passes
+        ratios = grad["paired"]["ratios"]
+        paired = f"{passes['ratio_paired']:.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
         for kind in ("forward", "gradient"):
             r = passes[kind]
             rate = samples * steps / r["run_s"]
@@ -208,7 +210,7 @@ def main() -> None:
                          f"{r['rss_before_mib']:.0f}", f"{r['peak_rss_mib']:.0f}",
                          f"{r['xla_flops_per_sample_step']:.3g}", f"{r['xla_bytes_per_sample_step']:.3g}",
                          f"{passes['ratio_run']:.2f}" if kind == "gradient" else "",
-                         _paired_cell(grad["paired"]["ratios"]) if kind == "gradient" else ""])  # fmt: skip
+                         paired if kind == "gradient" else ""])  # fmt: skip
         print(_common.table(HEADERS, rows[-2:]).split("\n", 2)[2], flush=True)
     print()
     print(_common.table(HEADERS, rows))
@@ -233,11 +235,6 @@ def main() -> None:
 HEADERS = ["case", "pass", "compile (s)", "run (s)", "sample-steps/s", "RSS before (MiB)", "peak RSS (MiB)",
            "XLA flop / sample-step", "XLA bytes / sample-step", "gradient / forward (two processes)",
            "paired: median (range)"]  # fmt: skip
-
-
-def _paired_cell(ratios: list[float]) -> str:
-    """The table's cell for the paired ratios: median (min-max)."""
-    return f"{statistics.median(ratios):.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
 
 
 if __name__ == "__main__":

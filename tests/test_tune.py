@@ -22,7 +22,7 @@ from jaxquad.io.gains_io import load_gains, save_gains
 from jaxquad.sweep import load_config, sample_one
 from jaxquad.tune.config import load_tune_config
 from jaxquad.tune.objective import batch_metrics, sample_cost
-from jaxquad.tune.problem import _programs, base_gains, make_problem, make_space, smoothing_offsets
+from jaxquad.tune.problem import _programs, base_gains, make_problem, make_space, smoothing_offsets, value_of
 from jaxquad.tune.space import THRESHOLDS, Range, Space, check_range, default_range
 from jaxquad.tune.train import Taken, gradient_tune, learning_rate, tuner
 
@@ -339,7 +339,7 @@ def test_start_gains_file_is_where_tuning_begins(tmp_path):
         np.testing.assert_array_equal(got, want)
     gamma = dict(zip(started.space.paths, started.space.ranges, strict=True))["position.gamma"]
     assert gamma.lo == pytest.approx((0.002 / 10,)) and gamma.hi == pytest.approx((0.02,))  # ranges follow the start
-    value = started.values({k: v[None] for k, v in started.space.raw(started.base).items()}, started.params)[0]
+    value = value_of(started, started.space.raw(started.base))
     m = batch_metrics(slowed, started.params, started.in_axes, started.horizon, False)
     assert float(value) == pytest.approx(float(jnp.mean(sample_cost(m, started.weights))), rel=1e-9)
     with pytest.raises(ValueError, match="start = 'nowhere.toml': no such gains file"):

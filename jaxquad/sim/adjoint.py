@@ -42,8 +42,9 @@ from jax.custom_derivatives import SymbolicZero
 
 from jaxquad.sim import metrics
 
-# Bytes of stored carries allowed (over all devices) before the forward pass stores only checkpoints:
-# 256 runs x 20 s fit, and storing them is about 11 % faster than recomputing segments (RESULTS.md §0m).
+# Bytes of stored carries allowed before the forward pass stores only checkpoints (jq.simulate_batch
+# splits it over the devices it shards a batch over): 256 runs x 20 s fit, and storing them is about
+# 11 % faster than recomputing segments (RESULTS.md §0m).
 MEMORY = 1 << 31
 
 Carry = tuple[jax.Array, Any, jax.Array]  # (x, accumulator, frozen)
