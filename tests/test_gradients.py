@@ -72,9 +72,10 @@ def test_adjoint_gradient_equals_reverse_mode_through_the_scan(memory, plain_gra
 
 
 def test_truncated_gradients_keep_values_and_cut_only_across_segments():
-    """truncate changes no value; a segment longer than the run cuts nothing; a short one cuts
-    the state's influence: the gradient of the initial position then sees only the first
-    segment, whose cost share is small, so it shrinks."""
+    """truncate changes no value (to rounding: a truncated gradient is another program, whose
+    forward pass XLA may fuse differently); a segment longer than the run cuts nothing; a short
+    one cuts the state's influence: the gradient of the initial position then sees only the
+    first segment, whose cost share is small, so it shrinks."""
     p = jq.make("default", "A")
     horizon = jq.Horizon(0.4, 1e-3)
 
@@ -84,8 +85,10 @@ def test_truncated_gradients_keep_values_and_cut_only_across_segments():
 
     grad = jax.jit(jax.grad(cost, has_aux=True), static_argnums=1)
     (g_full, m_full), (g_long, m_long), (g_cut, m_cut) = (grad(p, t) for t in (0.0, 10.0, 0.1))
-    for a, b in zip(jax.tree.leaves((m_full, m_full)), jax.tree.leaves((m_long, m_cut)), strict=True):
+    for a, b in zip(jax.tree.leaves(m_full), jax.tree.leaves(m_long), strict=True):  # the same program
         np.testing.assert_array_equal(a, b)
+    for a, b in zip(jax.tree.leaves(m_full), jax.tree.leaves(m_cut), strict=True):
+        np.testing.assert_allclose(b, a, rtol=1e-13, atol=0)
     for a, b in zip(jax.tree.leaves(g_full), jax.tree.leaves(g_long), strict=True):  # the same program
         np.testing.assert_array_equal(b, a)
     full, cut = (float(jnp.linalg.norm(g.initial.p)) for g in (g_full, g_cut))

@@ -33,25 +33,23 @@ class PlantState:
 
 def thrust_direction(eta: jax.Array) -> jax.Array:
     """R(eta) e3 of (1): the body z axis in the world frame (dimensionless, (3,))."""
-    (sphi, cphi), (stheta, ctheta), (spsi, cpsi) = (
-        fastmath.sincos(eta[0]),
-        fastmath.sincos(eta[1]),
-        fastmath.sincos(eta[2]),
-    )
+    (sphi, cphi), (stheta, ctheta), (spsi, cpsi) = (fastmath.sincos(angle) for angle in jnp.unstack(eta))
     return stack([cphi * stheta * cpsi + sphi * spsi, cphi * stheta * spsi - sphi * cpsi, cphi * ctheta])
 
 
 def euler_coupling(omega: jax.Array, J: jax.Array) -> jax.Array:
     """Gyroscopic terms of (1)/(5): (theta_dot psi_dot a1, phi_dot psi_dot a2, phi_dot theta_dot a3)
     with a1 = (Jy - Jz)/Jx, a2 = (Jz - Jx)/Jy, a3 = (Jx - Jy)/Jz (rad/s^2, (3,))."""
-    a = stack([(J[1] - J[2]) / J[0], (J[2] - J[0]) / J[1], (J[0] - J[1]) / J[2]])
-    return a * stack([omega[1] * omega[2], omega[0] * omega[2], omega[0] * omega[1]])
+    (Jx, Jy, Jz), (p, q, r) = jnp.unstack(J), jnp.unstack(omega)
+    a = stack([(Jy - Jz) / Jx, (Jz - Jx) / Jy, (Jx - Jy) / Jz])
+    return a * stack([q * r, p * r, p * q])
 
 
 def derivative(state: PlantState, thrust: jax.Array, torque: jax.Array, d: jax.Array, plant: Plant) -> PlantState:
     """Time derivative of (1) for the applied thrust (N), torques (3,) (N m) and the
     disturbance d = (d_pos, d_att) (6,) in accelerations (m/s^2, rad/s^2)."""
     gravity = stack([jnp.zeros_like(plant.g), jnp.zeros_like(plant.g), -plant.g])
-    v_dot = gravity + (thrust / plant.m) * thrust_direction(state.eta) + d[:3]
-    omega_dot = euler_coupling(state.omega, plant.J) + plant.l * torque / plant.J + d[3:]
+    d_pos, d_att = jnp.split(d, 2)
+    v_dot = gravity + (thrust / plant.m) * thrust_direction(state.eta) + d_pos
+    omega_dot = euler_coupling(state.omega, plant.J) + plant.l * torque / plant.J + d_att
     return PlantState(p=state.v, v=v_dot, eta=state.omega, omega=omega_dot)

@@ -42,8 +42,9 @@ class VirtualInput:
 def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
     """docs/model.md §4: U_z floored at uz_min, the horizontal part capped at tan(tilt_max) U_z,
     the thrust |Ubar| clipped to [thrust_min, thrust_max] (30), du_pos clipped to nu_pos (17)."""
-    uz_bar = jnp.maximum(U[2], limits.uz_min)
-    horizontal = U[:2]
+    horizontal, vertical = jnp.split(U, [2])  # one split: its transpose is one concatenate, not a pad per slice
+    uz = vertical[0]
+    uz_bar = jnp.maximum(uz, limits.uz_min)
     norm_sq = component_sum(horizontal**2)
     nonzero = norm_sq > 0
     norm = jnp.sqrt(jnp.where(nonzero, norm_sq, 1.0))  # guarded: no NaN in value or gradient
@@ -61,7 +62,7 @@ def saturate_virtual_input(U: jax.Array, limits: Limits) -> VirtualInput:
         du=jnp.clip(u - U, -limits.nu_pos, limits.nu_pos),
         thrust_clipped=(thrust_bar > limits.thrust_max) | (thrust_bar < limits.thrust_min),
         tilt_capped=tilt_capped,
-        uz_raised=U[2] < limits.uz_min,
+        uz_raised=uz < limits.uz_min,
     )
 
 
