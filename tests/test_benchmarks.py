@@ -10,8 +10,9 @@ import pytest
 from helpers import env_with_devices
 
 ROOT = Path(__file__).resolve().parents[1]
-SMOKED = ["attack_vs_random", "compare", "compile_times", "gradient_cost", "roofline", "throughput", "tune_adaptation",
-          "tune_adversarial", "tune_estimators", "tune_failures", "tune_landscape", "tune_methods"]  # fmt: skip
+SMOKED = ["attack_vs_random", "compare", "compile_times", "gradient_cost", "gradient_profile", "roofline",
+          "throughput", "tune_adaptation", "tune_adversarial", "tune_estimators", "tune_failures", "tune_landscape",
+          "tune_methods"]  # fmt: skip
 # One CPU device, as every process of the suite (conftest.py): on a CPU each device compiles its own
 # copy of a program, which would double the compile time of a smoke run.
 
