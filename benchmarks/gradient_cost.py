@@ -195,13 +195,13 @@ def main() -> None:
             done = subprocess.run(command, capture_output=True, text=True, check=True)
             passes[kind] = json.loads(done.stdout.strip().splitlines()[-1])
         fwd, grad = passes["forward"], passes["gradient"]
+        ratios = grad["paired"]["ratios"]
         passes["ratio_run"] = grad["run_s"] / fwd["run_s"]
-        passes["ratio_paired"] = statistics.median(grad["paired"]["ratios"])
+        passes["ratio_paired"] = statistics.median(ratios)
         passes["ratio_peak_rss"] = grad["peak_rss_mib"] / fwd["peak_rss_mib"]
         passes["ratio_xla_flops"] = grad["xla_flops_per_sample_step"] / fwd["xla_flops_per_sample_step"]
         passes["ratio_xla_bytes"] = grad["xla_bytes_per_sample_step"] / fwd["xla_bytes_per_sample_step"]
         results["cases"][case] = passes
-        ratios = grad["paired"]["ratios"]
         paired = f"{passes['ratio_paired']:.2f} ({min(ratios):.2f}-{max(ratios):.2f})"
         for kind in ("forward", "gradient"):
             r = passes[kind]

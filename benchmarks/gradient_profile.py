@@ -93,14 +93,14 @@ def kernel_times(compiled, args, folder: Path) -> tuple[Counter, Counter, Counte
     trace = next(folder.glob("**/*.json.gz"))
     events = json.loads(gzip.decompress(trace.read_bytes()))
     events = events["traceEvents"] if isinstance(events, dict) else events
-    time, count, by_kernel = Counter(), Counter(), Counter()
+    micros, count, by_kernel = Counter(), Counter(), Counter()
     for event in events:
         name = event.get("name", "")
         if event.get("ph") == "X" and name in stages:
-            time[stages[name]] += event["dur"]
+            micros[stages[name]] += event["dur"]
             count[stages[name]] += 1
             by_kernel[name] += event["dur"]
-    return time, count, by_kernel, stages
+    return micros, count, by_kernel, stages
 
 
 def profile(case: str, samples: int, T: float, dtype: str, folder: Path) -> dict:
@@ -115,15 +115,33 @@ def profile(case: str, samples: int, T: float, dtype: str, folder: Path) -> dict
     result = {}
     for kind, fn in (("forward", objective), ("gradient", jax.value_and_grad(objective))):
         compiled = jax.jit(fn).lower(wrt, params).compile()
-        time, count, by_kernel, stages = kernel_times(compiled, (wrt, params), folder / case.split()[0] / kind)
+        micros, count, by_kernel, stages = kernel_times(compiled, (wrt, params), folder / case.split()[0] / kind)
         result[kind] = {
-            "us_per_step": {s: t / n for s, t in time.items()},
+            "us_per_step": {s: t / n for s, t in micros.items()},
             "kernels_per_step": {s: c / n for s, c in count.items()},
             "top_kernels": [
                 {"kernel": k, "stage": stages[k], "us_per_step": t / n} for k, t in by_kernel.most_common(10)
             ],
         }
     return result
+
+
+def stage_rows(fwd: dict, grad: dict) -> list[list[str]]:
+    """Table rows: each stage (longest in the gradient first), then the total, as "us (kernels)"
+    per step of both passes and their ratio."""
+
+    def with_total(counts: dict) -> dict:
+        return {**counts, "total": sum(counts.values())}
+
+    us = [with_total(p["us_per_step"]) for p in (fwd, grad)]
+    kernels = [with_total(p["kernels_per_step"]) for p in (fwd, grad)]
+    stages = sorted((set(us[0]) | set(us[1])) - {"total"}, key=lambda s: -us[1].get(s, 0.0))
+    rows = []
+    for stage in [*stages, "total"]:
+        cells = [f"{u.get(stage, 0.0):.1f} ({k.get(stage, 0.0):.0f})" for u, k in zip(us, kernels, strict=True)]
+        ratio = f"{us[1].get(stage, 0.0) / us[0][stage]:.1f}" if us[0].get(stage, 0.0) > 0 else ""
+        rows.append([stage, *cells, ratio])
+    return rows
 
 
 def main() -> None:
@@ -146,24 +164,8 @@ def main() -> None:
         for case in cases:
             results["cases"][case] = prof = profile(case, samples, T, args.dtype, Path(tmp))
             fwd, grad = prof["forward"], prof["gradient"]
-            stages = sorted(
-                set(fwd["us_per_step"]) | set(grad["us_per_step"]), key=lambda s: -grad["us_per_step"].get(s, 0)
-            )
-            rows = []
-            for stage in [*stages, "total"]:
-                cells = []
-                for p in (fwd, grad):
-                    us = sum(p["us_per_step"].values()) if stage == "total" else p["us_per_step"].get(stage, 0.0)
-                    kernels = (
-                        sum(p["kernels_per_step"].values())
-                        if stage == "total"
-                        else p["kernels_per_step"].get(stage, 0.0)
-                    )
-                    cells.append((us, kernels))
-                ratio = f"{cells[1][0] / cells[0][0]:.1f}" if cells[0][0] > 0 else ""
-                rows.append([stage, *(f"{us:.1f} ({k:.0f})" for us, k in cells), ratio])
             print(f"\n## {case}\n")
-            print(_common.table(["stage", "forward", "gradient", "gradient / forward"], rows))
+            print(_common.table(["stage", "forward", "gradient", "gradient / forward"], stage_rows(fwd, grad)))
             top = [[k["kernel"], k["stage"], f"{k['us_per_step']:.1f}"] for k in grad["top_kernels"]]
             print("\nlongest gradient kernels:\n")
             print(_common.table(["HLO instruction", "stage", "us per step"], top))
