@@ -105,21 +105,29 @@ def _long_cost(q):
     return m.pos_rmse**2 + m.pos_ultimate + m.yaw_ultimate + m.pos_max
 
 
-_long_grad = jax.jit(jax.grad(_long_cost))
+@pytest.fixture(scope="module")
+def long_grads():
+    """The 20 s gradient of each default scenario and of a hover where the horizontal command is
+    zero (the norm in the desired attitude (30) at its non-smooth point), in one vmapped program:
+    a batch of three costs little more than one run."""
+    hover = hover_params(d=[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    _, out = jq.derivative(jnp.asarray(0.0), jq.init(hover), hover)
+    assert float(jnp.sum(out.position.U[:2] ** 2)) == 0.0
+    cases = {"A": jq.make("default", "A"), "B": jq.make("default", "B"), "hover": hover}
+    batch = jax.tree.map(lambda *xs: jnp.stack(xs), *cases.values())
+    grads = jax.jit(jax.vmap(jax.grad(_long_cost)))(batch)
+    return {name: jax.tree.map(lambda x, i=i: x[i], grads) for i, name in enumerate(cases)}
 
 
 @pytest.mark.parametrize("scenario", ["A", "B"])
-def test_no_nan_in_gradients_of_the_default_scenarios(scenario):
-    grads = _long_grad(jq.make("default", scenario))
+def test_no_nan_in_gradients_of_the_default_scenarios(scenario, long_grads):
+    grads = long_grads[scenario]
     assert _all_finite(grads) == []
     assert float(jnp.abs(grads.gains.position.alpha).sum()) > 0  # gradients do flow
 
 
-def test_no_nan_in_gradients_where_the_horizontal_command_is_zero():
-    p = hover_params(d=[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
-    _, out = jq.derivative(jnp.asarray(0.0), jq.init(p), p)
-    assert float(jnp.sum(out.position.U[:2] ** 2)) == 0.0
-    assert _all_finite(_long_grad(p)) == []
+def test_no_nan_in_gradients_where_the_horizontal_command_is_zero(long_grads):
+    assert _all_finite(long_grads["hover"]) == []
 
 
 def _mixed_batch(dtype: str = "float64"):
