@@ -52,17 +52,24 @@ def test_fast_path_equals_reference_float64_with_paper_preset_and_a_frozen_run()
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=0.0, err_msg=name)
 
 
-def test_fast_path_equals_reference_float64_over_20_s():
+@pytest.fixture(scope="module")
+def full64():
+    """The float64 batch over 20 s through both backends: the float64 test's pair, and the float32
+    test's yardstick (its reference run)."""
+    return _both("float64", FULL, short=False)
+
+
+def test_fast_path_equals_reference_float64_over_20_s(full64):
     """Both use jnp's sin and cos; the fast path's arctan (Cephes) is within 2 ulp of jnp's, and its
     sums run in another order. Over 20 s, including runs in the tilt-cap limit cycle, the metrics
     agree to 1.3e-9 relative here (2e-10 on another 16-run batch); 1e-8 leaves a margin of 8."""
-    fast, ref = _both("float64", FULL, short=False)
+    fast, ref = full64
     assert 0 < int(jnp.sum(ref.success)) < 8  # settled runs and limit cycles are both exercised
     for name, a, b in zip(fast.__dataclass_fields__, jax.tree.leaves(fast), jax.tree.leaves(ref), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-8, atol=1e-12, err_msg=name)
 
 
-def test_fast_path_float32_differs_from_the_reference_no_more_than_float32_itself():
+def test_fast_path_float32_differs_from_the_reference_no_more_than_float32_itself(full64):
     """float32 over 20 s: the polynomials differ from the library functions by up to 1.2e-7, XLA
     contracts products into FMAs differently for the two programs, and a run in the tilt-cap
     limit cycle amplifies any rounding, so the right yardstick is float32's own error: for every
@@ -70,8 +77,7 @@ def test_fast_path_float32_differs_from_the_reference_no_more_than_float32_itsel
     |reference in float32 - reference in float64| (measured: at most 1.7 times; 1.2 for
     pos_ultimate, whose 2e-4 m is 0.5 % of the 5 cm success bound)."""
     fast, ref = _both("float32", FULL, short=False)
-    params64, axes64 = _batch("float64", short=False)
-    ref64 = jq.simulate_batch(params64, axes64, FULL, backend="reference")
+    ref64 = full64[1]
     np.testing.assert_array_equal(fast.success, ref.success)
     np.testing.assert_array_equal(fast.diverged, ref.diverged)
     for name in fast.__dataclass_fields__:
