@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -76,17 +77,22 @@ def env_with_devices(devices: int | None, xla_defaults: bool = False, **extra: s
     return {**os.environ, "XLA_FLAGS": " ".join(flags), **extra}
 
 
-def float32_metrics_at_xla_defaults(preset: str, scenario: str) -> dict[str, object]:
-    """The float32 metrics of one default run (``jq.simulate_metrics``) computed in a process of
-    their own at XLA's default settings and without 64-bit mode, as a user's float32 run is:
-    rounding-sensitive figures (a chattering clip's sat_fraction) are those of that program,
-    not of the suite's quicker compile (conftest.py)."""
+@functools.cache
+def float32_metrics_at_xla_defaults(preset: str) -> dict[str, dict[str, object]]:
+    """The float32 metrics of one default run (``jq.simulate_metrics``) of each scenario, keyed by
+    scenario, computed in a process of their own at XLA's default settings and without 64-bit
+    mode, as a user's float32 run is: rounding-sensitive figures (a chattering clip's
+    sat_fraction) are those of that program, not of the suite's quicker compile (conftest.py).
+    One process serves both scenarios (they share one program) and every caller."""
     code = (
         "import dataclasses, json, sys, jaxquad as jq\n"
-        "m = jq.simulate_metrics(jq.make(sys.argv[1], sys.argv[2], 'float32'))\n"
-        "print(json.dumps({f.name: getattr(m, f.name).tolist() for f in dataclasses.fields(m)}))\n"
+        "out = {}\n"
+        "for s in jq.SCENARIOS:\n"
+        "    m = jq.simulate_metrics(jq.make(sys.argv[1], s, 'float32'))\n"
+        "    out[s] = {f.name: getattr(m, f.name).tolist() for f in dataclasses.fields(m)}\n"
+        "print(json.dumps(out))\n"
     )
     env = env_with_devices(None, xla_defaults=True, JAX_ENABLE_X64="0")
-    done = subprocess.run([sys.executable, "-c", code, preset, scenario], env=env, capture_output=True, text=True,
+    done = subprocess.run([sys.executable, "-c", code, preset], env=env, capture_output=True, text=True,
                           check=True, timeout=600)  # fmt: skip
     return json.loads(done.stdout.splitlines()[-1])

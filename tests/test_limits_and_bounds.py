@@ -79,7 +79,7 @@ def test_float32_agrees_with_float64_within_one_percent(scenario, runs):
     chatters, so rounding decides some of them: float32 alone moves it by 1.1 % of its value
     (the reference rollout), the fast path's polynomials by 1.9 %; it gets 0.02 absolute."""
     m64 = runs[("default", scenario)][1]
-    m32 = float32_metrics_at_xla_defaults("default", scenario)  # as a user's float32 run compiles
+    m32 = float32_metrics_at_xla_defaults("default")[scenario]  # as a user's float32 run compiles
     for name in ("pos_rmse", "yaw_rmse", "pos_ultimate", "yaw_ultimate", "pos_max", "sat_fraction", "V_max", "C"):
         a, b = m32[name], float(getattr(m64, name))
         assert abs(a - b) <= (0.02 if name == "sat_fraction" else max(0.01 * abs(b), 1e-5)), (name, a, b)
