@@ -162,13 +162,19 @@ def _batch_cost(params, axes, horizon, fast: bool):
     return jnp.mean(m.pos_rmse**2 + m.pos_ultimate_smooth + 1e-3 * m.pos_max + m.du_att_rms**2)
 
 
-def test_batch_gradient_equals_reverse_mode_for_shared_and_per_sample_leaves():
+@pytest.fixture(scope="module")
+def batch_gradient():
+    """The adjoint's gradient of the mixed batch's cost over BATCH on this process's one device."""
+    params, axes = _mixed_batch()
+    return jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=BATCH, fast=True)))(params)
+
+
+def test_batch_gradient_equals_reverse_mode_for_shared_and_per_sample_leaves(batch_gradient):
     """d/d(every leaf): the shared gains and reference, the per-sample mass, inertia and
     disturbance amplitudes, in float64 over 1 s of both scenarios."""
     params, axes = _mixed_batch()
-    horizon = BATCH
-    fast = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=horizon, fast=True)))(params)
-    plain = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=horizon, fast=False)))(params)
+    fast = batch_gradient
+    plain = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=BATCH, fast=False)))(params)
     assert float(jnp.abs(fast.plant.J).sum()) > 0 and float(jnp.abs(fast.gains.attitude.c).sum()) > 0
     for path, a, b in zip(jq.leaf_paths(params), jax.tree.leaves(fast), jax.tree.leaves(plain), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * max(1.0, float(np.max(np.abs(b), initial=0))),
@@ -200,7 +206,7 @@ def test_a_diverged_run_leaves_the_batch_gradient_finite_and_unchanged():
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
 
 
-def test_gradient_on_two_devices_equals_one_device(tmp_path):
+def test_gradient_on_two_devices_equals_one_device(tmp_path, batch_gradient):
     """shard_map over two CPU devices (a subprocess, since the device count is fixed at start-up)
     gives the one-device gradient: each device's share of the shared gains' cotangent is summed
     once, at the end."""
@@ -222,8 +228,5 @@ def test_gradient_on_two_devices_equals_one_device(tmp_path):
     env = env_with_devices(2)
     done = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "2"
-    params, axes = _mixed_batch()
-    # the one-device program of test_batch_gradient_equals_reverse_mode_for_shared_and_per_sample_leaves
-    g = jax.jit(jax.grad(partial(_batch_cost, axes=axes, horizon=BATCH, fast=True)))(params)
-    one = np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)])
+    one = np.concatenate([np.ravel(x) for x in jax.tree.leaves(batch_gradient)])
     np.testing.assert_allclose(np.load(tmp_path / "g.npy"), one, rtol=1e-12, atol=1e-15)
