@@ -105,15 +105,16 @@ def _long_cost(q):
     return m.pos_rmse**2 + m.pos_ultimate + m.yaw_ultimate + m.pos_max
 
 
+def _hover() -> jq.Params:
+    return hover_params(d=[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # a vertical disturbance only
+
+
 @pytest.fixture(scope="module")
 def long_grads():
     """The 20 s gradient of each default scenario and of a hover where the horizontal command is
     zero (the norm in the desired attitude (30) at its non-smooth point), in one vmapped program:
     a batch of three costs little more than one run."""
-    hover = hover_params(d=[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
-    _, out = jq.derivative(jnp.asarray(0.0), jq.init(hover), hover)
-    assert float(jnp.sum(out.position.U[:2] ** 2)) == 0.0
-    cases = {"A": jq.make("default", "A"), "B": jq.make("default", "B"), "hover": hover}
+    cases = {"A": jq.make("default", "A"), "B": jq.make("default", "B"), "hover": _hover()}
     batch = jax.tree.map(lambda *xs: jnp.stack(xs), *cases.values())
     grads = jax.jit(jax.vmap(jax.grad(_long_cost)))(batch)
     return {name: jax.tree.map(lambda x, i=i: x[i], grads) for i, name in enumerate(cases)}
@@ -127,6 +128,9 @@ def test_no_nan_in_gradients_of_the_default_scenarios(scenario, long_grads):
 
 
 def test_no_nan_in_gradients_where_the_horizontal_command_is_zero(long_grads):
+    p = _hover()
+    _, out = jq.derivative(jnp.asarray(0.0), jq.init(p), p)
+    assert float(jnp.sum(out.position.U[:2] ** 2)) == 0.0
     assert _all_finite(long_grads["hover"]) == []
 
 
