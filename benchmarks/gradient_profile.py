@@ -76,9 +76,8 @@ def stage_of(op_name: str) -> str:
     return found.group(1).replace("_", " ") if found else UNSCOPED
 
 
-def kernel_times(compiled, args, folder: Path) -> tuple[Counter, Counter, Counter, dict[str, str]]:
-    """(microseconds per stage, kernels per stage, microseconds per instruction, each instruction's
-    stage) of one run."""
+def kernel_times(compiled, args, folder: Path) -> tuple[Counter, Counter, dict[str, str]]:
+    """(microseconds per instruction, kernels run per instruction, each instruction's stage) of one run."""
     import jax
 
     stages = {}
@@ -93,14 +92,13 @@ def kernel_times(compiled, args, folder: Path) -> tuple[Counter, Counter, Counte
     trace = next(folder.glob("**/*.json.gz"))
     events = json.loads(gzip.decompress(trace.read_bytes()))
     events = events["traceEvents"] if isinstance(events, dict) else events
-    micros, count, by_kernel = Counter(), Counter(), Counter()
+    micros, count = Counter(), Counter()
     for event in events:
         name = event.get("name", "")
         if event.get("ph") == "X" and name in stages:
-            micros[stages[name]] += event["dur"]
-            count[stages[name]] += 1
-            by_kernel[name] += event["dur"]
-    return micros, count, by_kernel, stages
+            micros[name] += event["dur"]
+            count[name] += 1
+    return micros, count, stages
 
 
 def profile(case: str, samples: int, T: float, dtype: str, folder: Path) -> dict:
@@ -115,13 +113,15 @@ def profile(case: str, samples: int, T: float, dtype: str, folder: Path) -> dict
     result = {}
     for kind, fn in (("forward", objective), ("gradient", jax.value_and_grad(objective))):
         compiled = jax.jit(fn).lower(wrt, params).compile()
-        micros, count, by_kernel, stages = kernel_times(compiled, (wrt, params), folder / case.split()[0] / kind)
+        micros, count, stages = kernel_times(compiled, (wrt, params), folder / case.split()[0] / kind)
+        per_stage_us, per_stage_kernels = Counter(), Counter()
+        for kernel, t in micros.items():
+            per_stage_us[stages[kernel]] += t / n
+            per_stage_kernels[stages[kernel]] += count[kernel] / n
         result[kind] = {
-            "us_per_step": {s: t / n for s, t in micros.items()},
-            "kernels_per_step": {s: c / n for s, c in count.items()},
-            "top_kernels": [
-                {"kernel": k, "stage": stages[k], "us_per_step": t / n} for k, t in by_kernel.most_common(10)
-            ],
+            "us_per_step": dict(per_stage_us),
+            "kernels_per_step": dict(per_stage_kernels),
+            "top_kernels": [{"kernel": k, "stage": stages[k], "us_per_step": t / n} for k, t in micros.most_common(10)],
         }
     return result
 

@@ -115,8 +115,8 @@ def long_grads():
     zero (the norm in the desired attitude (30) at its non-smooth point), in one vmapped program:
     a batch of three costs little more than one run."""
     cases = {"A": jq.make("default", "A"), "B": jq.make("default", "B"), "hover": _hover()}
-    batch = jax.tree.map(lambda *xs: jnp.stack(xs), *cases.values())
-    grads = jax.jit(jax.vmap(jax.grad(_long_cost)))(batch)
+    batch, axes = jq.stack(list(cases.values()))
+    grads = jax.jit(jax.vmap(jax.grad(_long_cost), in_axes=(axes,)))(batch)
     return {name: jax.tree.map(lambda x, i=i: x[i], grads) for i, name in enumerate(cases)}
 
 
