@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/jaxquad sweep sweeps/default.toml --out out/demo --overwrite
+	$(BIN)/jaxquad sweep sweeps/default.toml --out out/demo --overwrite --kernel
 
 reproduce: $(STAMP)
 	$(BIN)/jaxquad reproduce --out out/reproduce

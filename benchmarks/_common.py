@@ -13,7 +13,6 @@ import os
 import platform
 import resource
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -111,41 +110,17 @@ def peak_rss_mib() -> float:
 
 
 def monte_carlo_batch(size: int, dtype: str = "float32", scenario: str = "A", seed: int = 0):
-    """``size`` runs of the default preset with sampled mass (+-20 %), inertia (+-20 %) and
-    disturbance step amplitudes (x U(0.5, 1.5)): (params, in_axes) for ``jq.simulate_batch``."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
+    """:func:`jaxquad.sim.kernel.monte_carlo_batch` (imported when called, after :func:`start`)."""
+    from jaxquad.sim import kernel
 
-    import jaxquad as jq
-
-    rng = np.random.default_rng(seed)
-    base = jq.make("default", scenario, dtype)
-    samples = {
-        "plant.m": np.asarray(base.plant.m) * rng.uniform(0.8, 1.2, size),
-        "plant.J": np.asarray(base.plant.J) * rng.uniform(0.8, 1.2, (size, 3)),
-        "disturbance.step_amp": np.asarray(base.disturbance.step_amp) * rng.uniform(0.5, 1.5, (size, 6, 1)),
-    }
-    params, axes = base, jax.tree.map(lambda _: None, base)
-    for path, values in samples.items():
-        params = jq.set_path(params, path, jnp.asarray(values, dtype))
-        axes = jq.set_path(axes, path, 0)
-    return params, axes
+    return kernel.monte_carlo_batch(size, dtype, scenario, seed)
 
 
 def timed(fn: Callable[[], Any], repeats: int = 3) -> tuple[float, float, Any]:
-    """(first call, best of ``repeats`` later calls, result): first - best is the compile time."""
-    import jax
+    """:func:`jaxquad.sim.kernel.timed`: (first call, best of ``repeats`` later calls, result)."""
+    from jaxquad.sim import kernel
 
-    start = time.perf_counter()
-    result = jax.block_until_ready(fn())
-    first = time.perf_counter() - start
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - start)
-    return first, best, result
+    return kernel.timed(fn, repeats)
 
 
 def print_row(headers: list[str], row: list[Any]) -> None:

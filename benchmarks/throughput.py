@@ -13,10 +13,11 @@ batch 1024, 0.5 s) gives the baseline of the kernel's speed-up. ``--json`` write
 {dtype: {batch: sample-steps/s}} and "numpy_float64_1024" (sample-steps/s).
 
 ``--sweeps default robust`` then runs those sweeps (``jaxquad.sweep.run``, full size) in the same
-process, each between two measurements of the kernel (float32, batch 4096), and prints each
-sweep's summary ``throughput`` as a share of the mean of the kernel figures around it: on a
-machine whose speed drifts within minutes, the kernel is measured right before and right after
-the sweep it is compared with. ``--json`` then also writes "sweeps": {name: {...}}.
+process, each as ``jaxquad sweep --kernel`` runs it: between two measurements of the kernel
+(float32, batch 4096, T = 2 s), and prints each sweep's summary ``throughput`` as a share of the
+mean of the kernel figures around it: on a machine whose speed drifts within minutes, the
+kernel is measured right before and right after the sweep it is compared with. ``--json`` then
+also writes "sweeps": {name: {...}}.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ def main() -> None:
     args = parser.parse_args()
     _common.start(args)
     import jaxquad as jq
+    from jaxquad.sim import kernel
 
     batches = (64,) if args.smoke else (1, 1024, 4096) if args.quick else BATCHES
     horizon = jq.Horizon(args.T or (_common.SMOKE_T if args.smoke else 0.5 if args.quick else 2.0), 1e-3)
@@ -51,8 +53,8 @@ def main() -> None:
     for dtype in ("float32", "float64"):
         result[dtype] = {}
         for size in batches:
-            params, axes = _common.monte_carlo_batch(size, dtype)
-            first, run, rate = kernel_rate(params, axes, size, horizon, args.repeats)
+            figure = kernel.rate(size, dtype, horizon, args.repeats)
+            first, run, rate = figure["first_call_s"], figure["run_s"], figure["sample_steps_per_s"]
             result[dtype][str(size)] = rate
             rss = _common.peak_rss_mib()
             rows.append([dtype, size, f"{first - run:.2f}", f"{run:.3f}", f"{rate:.3g}", f"{rss:.0f}"])
@@ -72,51 +74,36 @@ def main() -> None:
     sweeps = ["default"] if args.smoke else args.sweeps
     if sweeps:
         kernel_size = 64 if args.smoke else 4096
-        result["sweeps"] = sweeps_against_kernel(sweeps, kernel_size, horizon, args.repeats, args.smoke)
+        result["sweeps"] = sweeps_against_kernel(sweeps, kernel_size, args.smoke)
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")
-
-
-def kernel_rate(params, axes, size: int, horizon, repeats: int) -> tuple[float, float, float]:
-    """(first call, best later call, sample-steps/s of the best) of ``jq.simulate_batch``."""
-    import jaxquad as jq
-
-    first, run, _ = _common.timed(lambda: jq.simulate_batch(params, axes, horizon), repeats)
-    return first, run, size * horizon.n_steps / run
 
 
 SWEEP_HEADERS = ["sweep", "kernel before", "sweep", "kernel after", "sweep / kernel", "chunks measured", "devices"]
 
 
-def sweeps_against_kernel(names: list[str], size: int, horizon, repeats: int, smoke: bool) -> dict[str, dict]:
-    """Each sweep's steady sample-steps/s (its summary's ``throughput``) against the float32
-    kernel at batch ``size``, measured just before and just after it in this process."""
+def sweeps_against_kernel(names: list[str], size: int, smoke: bool) -> dict[str, dict]:
+    """Each sweep's steady sample-steps/s (its summary's ``throughput``) against the kernel at batch
+    ``size`` as the sweep itself measures it (``jaxquad.sweep.run(kernel=size)``, as ``jaxquad
+    sweep --kernel``: right before and right after its chunks, at T = 2 s)."""
     import tempfile
 
     from jaxquad import sweep
 
-    params, axes = _common.monte_carlo_batch(size, "float32")
-
-    def kernel() -> float:
-        return kernel_rate(params, axes, size, horizon, repeats)[2]
-
     rows, out = [], {}
-    before = kernel()
     for name in names:
         overrides = {"n_samples": 4, "T": _common.SMOKE_T} if smoke else None
         config = sweep.load_config(name, overrides)
         with tempfile.TemporaryDirectory() as folder:
-            done = sweep.run(config, Path(folder) / "out", overwrite=True, progress=False, figures=False)
-        t = done.summary["throughput"]
-        after = kernel()
-        ratio = t["sample_steps_per_s"] / ((before + after) / 2)
-        out[name] = {"kernel_before": before, "sweep": t["sample_steps_per_s"], "kernel_after": after,
-                     "ratio": ratio, "measured_chunks": t["measured_chunks"], "devices": t["devices"]}  # fmt: skip
-        rows.append([name, f"{before:.3g}", f"{t['sample_steps_per_s']:.3g}", f"{after:.3g}", f"{100 * ratio:.0f} %",
-                     t["measured_chunks"], t["devices"]])  # fmt: skip
+            done = sweep.run(config, Path(folder) / "out", overwrite=True, progress=False, figures=False, kernel=size)
+        t, k = done.summary["throughput"], done.summary["kernel"]
+        out[name] = {"kernel_before": k["before"], "sweep": t["sample_steps_per_s"], "kernel_after": k["after"],
+                     "ratio": done.summary["throughput_of_kernel"], "measured_chunks": t["measured_chunks"],
+                     "devices": t["devices"]}  # fmt: skip
+        rows.append([name, f"{k['before']:.3g}", f"{t['sample_steps_per_s']:.3g}", f"{k['after']:.3g}",
+                     f"{100 * out[name]['ratio']:.0f} %", t["measured_chunks"], t["devices"]])  # fmt: skip
         _common.print_row(SWEEP_HEADERS, rows[-1])
-        before = after
-    print(f"\n# sweeps against the float32 kernel at batch {size} (T = {horizon.T} s)")
+    print(f"\n# sweeps against the float32 kernel at batch {size} (T = 2 s, measured by each sweep)")
     print(_common.table(SWEEP_HEADERS, rows))
     return out
 

@@ -226,3 +226,43 @@ def test_results_file_carries_version_seed_hash_and_units_and_a_diverged_row_nev
     assert (units["mass_scale"], units["plant.m"], units["pos_ultimate"], units["nu_att[0]"]) == ("1", "kg", "m", "N m")
     assert units["gains.attitude.lam[0]"] == "" and units["success"] == "bool"
     assert table["bound_holds_kappa"].to_pylist() == table["bound_holds_kappa_prime"].to_pylist() == [False, True]
+
+
+def _meta(wall: float, samples: int, first: bool = False) -> dict:
+    return {"wall_s": wall, "first_in_process": first, "samples": samples, "size": 4, "runs": 2 * samples,
+            "steps": 100, "devices": 1, "platform": "cpu"}  # fmt: skip
+
+
+def test_throughput_counts_every_chunk_after_the_compiling_one_with_its_padding():
+    # chunk 0 compiled; chunk 2 holds 2 samples but runs at the chunk's shape of 4
+    t = summary.throughput([_meta(10.0, 4, first=True), _meta(2.0, 4), _meta(2.0, 2)])
+    assert t["measured_chunks"] == 2 and t["includes_padding"] and not t["includes_compile"]
+    assert t["sample_steps_per_s"] == pytest.approx((8 + 4) * 100 / 4.0)  # real runs over the chunks' time
+    assert t["compile_s"] == pytest.approx(10.0 - 8 * 4.0 / 16)  # beyond the rate per run flown
+    alone = summary.throughput([_meta(10.0, 4, first=True)])
+    assert alone["includes_compile"] and alone["compile_s"] is None and alone["measured_chunks"] == 1
+
+
+SMALL = {"name": "small", "seed": 0, "n_samples": 4, "T": 0.05, "dtype": "float32", "variants": ["full"],
+         "sample": [{"path": "plant.m", "mode": "scale", "dist": "uniform", "low": 0.9, "high": 1.1}]}  # fmt: skip
+
+
+def test_the_kernel_is_measured_beside_the_sweep_and_its_share_shown(tmp_path, monkeypatch):
+    config, out = load_config(SMALL), tmp_path / "k"
+    done = sweep.run(config, out, progress=False, figures=False, kernel=16)
+    k, t = done.summary["kernel"], done.summary["throughput"]
+    assert (k["batch"], k["T"], k["dt"], k["dtype"], k["devices"]) == (16, config.T, config.dt, "float32", 1)
+    assert k["sample_steps_per_s"] == pytest.approx((k["before"] + k["after"]) / 2)
+    assert k["before"] == pytest.approx(16 * config.horizon.n_steps / k["run_s"])
+    assert done.summary["throughput_of_kernel"] == pytest.approx(t["sample_steps_per_s"] / k["sample_steps_per_s"])
+    assert "% of the kernel's" in sweep.format_table(done.summary)
+    assert json.loads((out / "summary.json").read_text())["kernel"] == k
+    again = sweep.run(config, out, overwrite=True, progress=False, figures=False)  # no --kernel: no stale figure
+    assert "kernel" not in again.summary and not (out / storage.KERNEL).exists()
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the folder is checked before the kernel runs")
+
+    monkeypatch.setattr(sweep.pipeline.kernel_rate, "rate", forbidden)
+    with pytest.raises(ValueError, match="holds a sweep"):
+        sweep.run(config, out, progress=False, figures=False, kernel=16)

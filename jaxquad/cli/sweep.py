@@ -2,13 +2,16 @@
 
     jaxquad sweep CONFIG --out DIR [--resume | --overwrite] [--n N] [--chunk-size C] [--T T | --smoke] [--dt DT]
                   [--dtype float32|float64] [--gains FILE] [--disturbance FILE] [--seed S] [--worst K] [--no-plots]
+                  [--kernel]
     jaxquad sweep --report DIR [--worst K]
 
 The first writes DIR/results.parquet (one row per sample and variant), summary.json,
 summary.md and the figures in DIR/plots, and prints the summary (``jaxquad.sweep.run``); the
 second rebuilds the summary and the figures from DIR's Parquet table without simulating
 (``jaxquad.sweep.rebuild``; ``--worst K`` re-simulates the K worst samples of each variant with
-their trajectories).
+their trajectories). ``--kernel`` also measures the kernel (``jaxquad.sim.kernel.rate``: 4,096
+Monte Carlo-like samples over 2 s) in the same process right before and right after the sweep,
+and the summary gives the sweep's throughput as a share of it (``make demo`` does this).
 """
 
 from __future__ import annotations
@@ -41,6 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--worst", type=options.non_negative, default=0, metavar="K",
                         help="re-simulate the K worst samples per variant")  # fmt: skip
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument(
+        "--kernel", action="store_true",
+        help="also measure the kernel (4096 samples, T = 2 s) before and after the sweep and print the share",
+    )  # fmt: skip
     options.add_progress(parser)
     parser.add_argument(
         "--distributed", action="store_true", help="one of several JAX processes (hosts, GPUs); see README"
@@ -65,7 +72,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--out DIR is required to run a sweep")
     if args.resume and args.overwrite:
         raise ValueError("--resume and --overwrite exclude each other")
-    if args.report is not None and (args.resume or args.overwrite or _overrides(args)):
+    if args.report is not None and (args.resume or args.overwrite or args.kernel or _overrides(args)):
         raise ValueError("--report takes only --worst and --no-plots")
 
 
@@ -109,7 +116,10 @@ def run(args: argparse.Namespace) -> int:
     if args.report is not None:
         result = sweep.rebuild(args.report, **report)
     else:
+        from jaxquad.sim import kernel
+
         flags = dict(resume=args.resume, overwrite=args.overwrite, progress=not args.no_progress)
+        flags["kernel"] = kernel.BATCH if args.kernel else 0
         result = sweep.run(sweep.load_config(args.config, overrides), args.out, **flags, **report)
     if result is None:  # not process 0 of a multi-host run
         return 0

@@ -10,6 +10,7 @@ and that report rebuilt from a finished folder alone.
 from __future__ import annotations
 
 import dataclasses
+import json
 import tempfile
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import jaxquad as jq
 from jaxquad import runs
 from jaxquad.io.out_dir import check_out
 from jaxquad.model import closed_loop
+from jaxquad.sim import kernel as kernel_rate
 from jaxquad.sweep import report, storage, summary
 from jaxquad.sweep.config import SweepConfig
 from jaxquad.sweep.runner import RUNS_PER_DEVICE, run_sweep
@@ -84,19 +86,34 @@ def run(
     progress: bool = True,
     figures: bool = True,
     worst: int = 0,
+    kernel: int = 0,
 ) -> Result | None:
     """Run (or ``resume``) the sweep of ``config`` into ``out`` (a new temporary folder when None),
     then write its summary, its figures (``figures``) and the ``worst`` worst samples of each
     variant re-simulated. Every sample's parameters and the folder are checked first.
+    With ``kernel`` (a batch size, e.g. ``jaxquad.sim.kernel.BATCH``), the kernel's figure
+    (:func:`jaxquad.sim.kernel.rate` at that batch, the sweep's dtype and dt, T = min(2 s, the
+    sweep's T)) is measured in this process right before and right after the sweep's chunks and
+    written to kernel.json; the summary then gives the sweep's throughput as a share of it.
     Ctrl-C stops after the chunk in flight (``resume`` continues). Returns
     the :class:`Result`; None on the processes other than 0 of a multi-host run, which write nothing."""
     check_chunk_memory(config)
     check_samples(config)
     out = Path(tempfile.mkdtemp(prefix=f"jaxquad_{config.name}_")) if out is None else Path(out)
     check_out(out, replace=True)
+    if jax.process_index() == 0:  # the folder's errors before the kernel's compute (process 0 prepares it)
+        storage.check_target(out, config, resume, overwrite)
+    horizon = jq.Horizon(min(kernel_rate.T, config.T), config.dt)
+    before = kernel_rate.rate(kernel, config.dtype, horizon) if kernel else None
     run_sweep(config, out, resume=resume, overwrite=overwrite, progress=progress)
     if jax.process_index() != 0:
         return None
+    (out / storage.KERNEL).unlink(missing_ok=True)  # a resumed sweep's earlier figure is not this run's
+    if before is not None:
+        after = kernel_rate.rate(kernel, config.dtype, horizon)
+        figure = {**before, "before": before["sample_steps_per_s"], "after": after["sample_steps_per_s"]}
+        figure["sample_steps_per_s"] = (figure["before"] + figure["after"]) / 2
+        storage.atomic_write(out / storage.KERNEL, lambda p: p.write_text(json.dumps(figure, indent=2) + "\n"))
     return rebuild(out, figures=figures, worst=worst)
 
 

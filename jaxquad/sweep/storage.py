@@ -39,8 +39,9 @@ FORMAT = "jaxquad-sweep/1"
 MANIFEST = "manifest.json"
 CHUNKS = "chunks"
 RESULTS = "results.parquet"
+KERNEL = "kernel.json"  # the kernel's figure measured beside the sweep (jaxquad sweep --kernel)
 # what a sweep writes into DIR (removed by --overwrite)
-OWNED = (MANIFEST, CHUNKS, RESULTS, "summary.json", "summary.md", "plots", "worst")
+OWNED = (MANIFEST, CHUNKS, RESULTS, KERNEL, "summary.json", "summary.md", "plots", "worst")
 _META_KEY = b"jaxquad"
 _REDO = "redo the sweep with --overwrite"
 
@@ -85,39 +86,47 @@ def read_manifest(out: str | Path) -> dict:
     return manifest
 
 
+def check_target(out: str | Path, config: SweepConfig, resume: bool, overwrite: bool) -> None:
+    """Raise ``ValueError`` unless DIR can take this sweep: new or empty, holding a sweep and
+    ``overwrite``, or (``resume``) holding this same config."""
+    out = Path(out)
+    if (out / MANIFEST).exists():
+        if resume:
+            old, digest = read_manifest(out)["config_hash"], config.config_hash()
+            if old != digest:
+                raise ValueError(
+                    f"--resume {str(out)!r}: the config changed (hash {old[:12]} in the manifest, "
+                    f"{digest[:12]} now); resume with the same config, or use --overwrite or another --out"
+                )
+        elif not overwrite:
+            raise ValueError(
+                f"--out {str(out)!r} holds a sweep: pass --resume to continue it or --overwrite to redo it"
+            )
+    elif resume:
+        raise ValueError(f"--resume {str(out)!r}: no sweep there (no {MANIFEST}); run without --resume first")
+    elif out.exists() and any(out.iterdir()):
+        raise ValueError(f"--out {str(out)!r}: exists and is not empty; choose a new or empty folder")
+
+
 def prepare(
     out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool, count: int
 ) -> dict:
     """Create DIR with a new manifest (``count`` chunks), or (``resume``) check that DIR holds this
     same config and remove temporary files of an interrupted run. Returns the manifest."""
     out = Path(out)
-    digest = config.config_hash()
+    check_target(out, config, resume, overwrite)
     if (out / MANIFEST).exists():
         if resume:
-            old = read_manifest(out)
-            if old["config_hash"] != digest:
-                raise ValueError(
-                    f"--resume {str(out)!r}: the config changed (hash {old['config_hash'][:12]} in the manifest, "
-                    f"{digest[:12]} now); resume with the same config, or use --overwrite or another --out"
-                )
             for tmp in out.rglob(".*.tmp"):
                 tmp.unlink()
-            return old
-        if not overwrite:
-            raise ValueError(
-                f"--out {str(out)!r} holds a sweep: pass --resume to continue it or --overwrite to redo it"
-            )
+            return read_manifest(out)
         for name in OWNED:
             target = out / name
             shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
-    elif resume:
-        raise ValueError(f"--resume {str(out)!r}: no sweep there (no {MANIFEST}); run without --resume first")
-    elif out.exists() and any(out.iterdir()):
-        raise ValueError(f"--out {str(out)!r}: exists and is not empty; choose a new or empty folder")
     (out / CHUNKS).mkdir(parents=True, exist_ok=True)
     manifest = {
         "format": FORMAT,
-        "config_hash": digest,
+        "config_hash": config.config_hash(),
         "config": config.to_dict(),
         "chunk_size": chunk_size(config),
         "n_chunks": count,

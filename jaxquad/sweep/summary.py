@@ -48,23 +48,25 @@ def _stats(x: np.ndarray) -> dict:
 
 
 def throughput(metas: list[dict]) -> dict:
-    """Rates over the chunks that neither compiled nor were padded (the last, partial chunk),
-    falling back to those that did not compile, then to all chunks (and saying so); the compile
-    time is what the first chunks took beyond the steady rate."""
-    largest = max(m["samples"] for m in metas)
-    full = [m for m in metas if not m["first_in_process"] and m["samples"] == m.get("size", largest)]
-    steady = full or [m for m in metas if not m["first_in_process"]] or metas
+    """Rates over every chunk after each process's first (which compiled), falling back to all
+    chunks (and saying so). A partly filled chunk runs at the full chunk's shape, so it counts its
+    real runs over its whole time: the padding costs what it costs. The compile time is what the
+    first chunks took beyond the steady rate per run flown (padding included)."""
+    steady = [m for m in metas if not m["first_in_process"]] or metas
     seconds = sum(m["wall_s"] for m in steady)
-    per_run = seconds / sum(m.get("size", m["samples"]) * m["runs"] / m["samples"] for m in steady)
-    first = [m for m in metas if m["first_in_process"]]
-    compile_s = sum(m["wall_s"] - per_run * m.get("size", m["samples"]) * m["runs"] / m["samples"] for m in first)
+
+    def flown(m: dict) -> float:  # runs on the devices, padding included
+        return m.get("size", m["samples"]) * m["runs"] / m["samples"]
+
+    per_run = seconds / sum(flown(m) for m in steady)
+    compile_s = sum(m["wall_s"] - per_run * flown(m) for m in metas if m["first_in_process"])
     return {
         "samples_per_s": sum(m["samples"] for m in steady) / seconds,
         "runs_per_s": sum(m["runs"] for m in steady) / seconds,
         "sample_steps_per_s": sum(m["runs"] * m["steps"] for m in steady) / seconds,
         "measured_chunks": len(steady),
         "includes_compile": all(m["first_in_process"] for m in steady),
-        "includes_padding": not full,
+        "includes_padding": any(m["samples"] < m.get("size", m["samples"]) for m in steady),
         "compile_s": max(compile_s, 0.0) if steady != metas else None,
         "wall_s_all_chunks": sum(m["wall_s"] for m in metas),
         "devices": metas[-1]["devices"],
@@ -78,7 +80,7 @@ def summarize(out: str | Path) -> dict:
     config = manifest["config"]
     wanted = ["variant", "scenario", "success", "diverged", "blowup", *STAT_METRICS]
     columns = storage.read_columns(out, wanted)
-    per_variant = {}
+    rates, per_variant = throughput(storage.chunk_meta(out)), {}
     for name in config["variants"]:
         rows = columns["variant"] == name
         entry = _rate(columns["success"][rows])
@@ -101,8 +103,18 @@ def summarize(out: str | Path) -> dict:
         "thresholds": "success: not diverged, pos_ultimate <= thresholds.pos_success and yaw_ultimate <= "
         "thresholds.yaw_success over the last thresholds.ultimate_window (preset: 0.05 m, 0.05 rad, 5 s)",
         "variants": per_variant,
-        "throughput": throughput(storage.chunk_meta(out)),
-    }
+        "throughput": rates,
+    } | _kernel(out, rates["sample_steps_per_s"])
+
+
+def _kernel(out: Path, rate: float) -> dict:
+    """{"kernel": the figure of kernel.json, "throughput_of_kernel": the sweep's share of it} when
+    the sweep measured the kernel beside it (``jaxquad sweep --kernel``), else {}."""
+    path = Path(out) / storage.KERNEL
+    if not path.exists():
+        return {}
+    figure = json.loads(path.read_text())
+    return {"kernel": figure, "throughput_of_kernel": rate / figure["sample_steps_per_s"]}
 
 
 def _pct(x: float) -> str:
@@ -134,6 +146,18 @@ def _throughput_line(s: dict) -> str:
         f"{t['runs_per_s']:.3g} runs/s = {t['sample_steps_per_s']:.3g} sample-steps/s "
         f"on {t['devices']} {t['platform']} device(s)"
         + (f", compile {t['compile_s']:.1f} s" if t.get("compile_s") is not None else "")
+        + _kernel_line(s)
+    )
+
+
+def _kernel_line(s: dict) -> str:
+    if "kernel" not in s:
+        return ""
+    k = s["kernel"]
+    return (
+        f"\n  = {100 * s['throughput_of_kernel']:.0f} % of the kernel's {k['sample_steps_per_s']:.3g} sample-steps/s "
+        f"measured in this run ({k['dtype']}, batch {k['batch']}, T = {k['T']:g} s, on {k['devices']} device(s); "
+        f"{k['before']:.3g} before the sweep, {k['after']:.3g} after)"
     )
 
 
