@@ -39,7 +39,7 @@ def test_every_subpackage_is_listed_for_the_wheel():
 
 def test_shipped_names_resolve_and_paths_pass_through(tmp_path):
     assert configs.resolve("sweeps", "default") == configs.folder("sweeps") / "default.toml"
-    assert configs.resolve("gains", "recommended").name == "robust_slow_adaptation_cma_es.toml"
+    assert configs.resolve("gains", "recommended") == configs.folder("gains") / "recommended.toml"
     assert "robust" in configs.names("tuning") and "default" in configs.names("attacks")
     given = tmp_path / "default"  # an existing file wins over the shipped name
     given.write_text("")

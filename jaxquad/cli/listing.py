@@ -32,10 +32,6 @@ def _summary(path) -> str:
 def run(args: argparse.Namespace) -> int:
     for kind in [args.kind] if args.kind else configs.KINDS:
         print(f"{kind} ({USED_BY[kind]}), in {configs.folder(kind)}:")
-        aliases = configs.ALIASES.get(kind, {})
         for name in configs.names(kind):
-            if name in aliases:
-                print(f"  {name:32s} = {aliases[name]}")
-            else:
-                print(f"  {name:32s} {_summary(configs.resolve(kind, name))}")
+            print(f"  {name:32s} {_summary(configs.resolve(kind, name))}")
     return 0

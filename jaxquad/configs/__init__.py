@@ -11,7 +11,6 @@ from importlib import resources
 from pathlib import Path
 
 KINDS = {"sweeps": "sweep config", "tuning": "tuning config", "attacks": "attack config", "gains": "gains file"}
-ALIASES = {"gains": {"recommended": "robust_slow_adaptation_cma_es"}}  # short names of shipped files
 
 
 def folder(kind: str) -> Path:
@@ -25,18 +24,17 @@ def folder(kind: str) -> Path:
 
 
 def names(kind: str) -> list[str]:
-    """Names of the shipped files of ``kind`` (file stems, then the aliases)."""
-    return sorted(p.stem for p in folder(kind).glob("*.toml")) + sorted(ALIASES.get(kind, {}))
+    """Names of the shipped files of ``kind`` (their file stems)."""
+    return sorted(p.stem for p in folder(kind).glob("*.toml"))
 
 
 def resolve(kind: str, name_or_path: str | Path) -> Path:
     """A path as given when it names an existing file, else the shipped file of that name
-    (``default`` -> sweeps/default.toml, ``recommended`` -> the recommended gains)."""
+    (``default`` -> sweeps/default.toml, ``recommended`` -> gains/recommended.toml)."""
     path = Path(name_or_path)
     if path.exists() or path.suffix or len(path.parts) > 1:
         return path
-    stem = ALIASES.get(kind, {}).get(str(path), str(path))
-    shipped = folder(kind) / f"{stem}.toml"
+    shipped = folder(kind) / f"{path}.toml"
     if not shipped.exists():
         raise ValueError(
             f"{name_or_path}: no such file, and no shipped {KINDS[kind]} of that name "
