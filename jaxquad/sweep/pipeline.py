@@ -103,8 +103,9 @@ def run(
     check_out(out, replace=True)
     if jax.process_index() == 0:  # the folder's errors before the kernel's compute (process 0 prepares it)
         storage.check_target(out, config, resume, overwrite)
+    measure = bool(kernel) and jax.process_index() == 0  # process 0 writes the figure, so it alone measures
     horizon = jq.Horizon(min(kernel_rate.T, config.T), config.dt)
-    before = kernel_rate.rate(kernel, config.dtype, horizon) if kernel else None
+    before = kernel_rate.rate(kernel, config.dtype, horizon) if measure else None
     run_sweep(config, out, resume=resume, overwrite=overwrite, progress=progress)
     if jax.process_index() != 0:
         return None

@@ -151,6 +151,7 @@ def _throughput_line(s: dict) -> str:
 
 
 def _kernel_line(s: dict) -> str:
+    """The line under the throughput that gives its share of the kernel's figure, when measured."""
     if "kernel" not in s:
         return ""
     k = s["kernel"]
