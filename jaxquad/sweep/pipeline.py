@@ -10,8 +10,8 @@ and that report rebuilt from a finished folder alone.
 from __future__ import annotations
 
 import dataclasses
-import json
 import tempfile
+from functools import partial
 from pathlib import Path
 
 import jax
@@ -104,17 +104,13 @@ def run(
     if jax.process_index() == 0:  # the folder's errors before the kernel's compute (process 0 prepares it)
         storage.check_target(out, config, resume, overwrite)
     measure = bool(kernel) and jax.process_index() == 0  # process 0 writes the figure, so it alone measures
-    horizon = jq.Horizon(min(kernel_rate.T, config.T), config.dt)
-    before = kernel_rate.rate(kernel, config.dtype, horizon) if measure else None
+    figure = partial(kernel_rate.rate, kernel, config.dtype, jq.Horizon(min(kernel_rate.T, config.T), config.dt))
+    before = figure() if measure else None
     run_sweep(config, out, resume=resume, overwrite=overwrite, progress=progress)
     if jax.process_index() != 0:
         return None
-    (out / storage.KERNEL).unlink(missing_ok=True)  # a resumed sweep's earlier figure is not this run's
     if before is not None:
-        after = kernel_rate.rate(kernel, config.dtype, horizon)
-        figure = {**before, "before": before["sample_steps_per_s"], "after": after["sample_steps_per_s"]}
-        figure["sample_steps_per_s"] = (figure["before"] + figure["after"]) / 2
-        storage.atomic_write(out / storage.KERNEL, lambda p: p.write_text(json.dumps(figure, indent=2) + "\n"))
+        storage.write_kernel(out, before, figure())
     return rebuild(out, figures=figures, worst=worst)
 
 

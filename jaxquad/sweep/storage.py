@@ -108,17 +108,33 @@ def check_target(out: str | Path, config: SweepConfig, resume: bool, overwrite: 
         raise ValueError(f"--out {str(out)!r}: exists and is not empty; choose a new or empty folder")
 
 
+def write_kernel(out: str | Path, before: dict, after: dict) -> None:
+    """kernel.json: the kernel's figure measured before the sweep (``jaxquad.sim.kernel.rate``),
+    with both rates (``before``, ``after``) and their mean as its ``sample_steps_per_s``."""
+    rates = {"before": before["sample_steps_per_s"], "after": after["sample_steps_per_s"]}
+    figure = {**before, **rates, "sample_steps_per_s": (rates["before"] + rates["after"]) / 2}
+    atomic_write(Path(out) / KERNEL, lambda p: p.write_text(json.dumps(figure, indent=2) + "\n"))
+
+
+def read_kernel(out: str | Path) -> dict | None:
+    """kernel.json of DIR (:func:`write_kernel`), or None when the sweep did not measure the kernel."""
+    path = Path(out) / KERNEL
+    return json.loads(path.read_text()) if path.exists() else None
+
+
 def prepare(
     out: str | Path, config: SweepConfig, columns: dict[str, str], resume: bool, overwrite: bool, count: int
 ) -> dict:
     """Create DIR with a new manifest (``count`` chunks), or (``resume``) check that DIR holds this
-    same config and remove temporary files of an interrupted run. Returns the manifest."""
+    same config and remove temporary files of an interrupted run and the earlier run's kernel
+    figure (not this run's). Returns the manifest."""
     out = Path(out)
     check_target(out, config, resume, overwrite)
     if (out / MANIFEST).exists():
         if resume:
             for tmp in out.rglob(".*.tmp"):
                 tmp.unlink()
+            (out / KERNEL).unlink(missing_ok=True)
             return read_manifest(out)
         for name in OWNED:
             target = out / name

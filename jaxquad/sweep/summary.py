@@ -110,11 +110,8 @@ def summarize(out: str | Path) -> dict:
 def _kernel(out: Path, rate: float) -> dict:
     """{"kernel": the figure of kernel.json, "throughput_of_kernel": the sweep's share of it} when
     the sweep measured the kernel beside it (``jaxquad sweep --kernel``), else {}."""
-    path = Path(out) / storage.KERNEL
-    if not path.exists():
-        return {}
-    figure = json.loads(path.read_text())
-    return {"kernel": figure, "throughput_of_kernel": rate / figure["sample_steps_per_s"]}
+    figure = storage.read_kernel(out)
+    return {} if figure is None else {"kernel": figure, "throughput_of_kernel": rate / figure["sample_steps_per_s"]}
 
 
 def _pct(x: float) -> str:
