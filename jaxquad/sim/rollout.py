@@ -90,19 +90,29 @@ class _Flat:
         )
 
 
-def _flat(params: Params, batch: tuple[int, ...]) -> _Flat:
-    """The flat layout of the state for these parameters and trailing batch axes."""
+def _flat(params: Params, batch: tuple[int, ...], state: State | None = None) -> _Flat:
+    """The flat layout of the state for these parameters and trailing batch axes, computed once
+    per program: from ``state`` when given (the initial state, which the caller has traced
+    anyway), otherwise from the shapes of ``closed_loop.init``."""
+    key = _layout_key(params, batch)
+    if key not in _LAYOUTS:
+        if state is None:
+            treedef, components = key[0], key[1]
+            shapes = [jax.ShapeDtypeStruct(c + (1,) * len(batch), dtype) for c, dtype in components]
+            state = jax.eval_shape(partial(closed_loop.init, batch=batch), jax.tree.unflatten(treedef, shapes))
+        leaves, state_def = jax.tree.flatten(state)
+        _LAYOUTS[key] = _Flat(state_def, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
+    return _LAYOUTS[key]
+
+
+_LAYOUTS: dict[tuple, _Flat] = {}
+
+
+def _layout_key(params: Params, batch: tuple[int, ...]) -> tuple:
+    """What the layout depends on: the parameters' structure, their components' shapes (the
+    batch axes left out: a shared leaf has 1 where a batched one has the batch) and dtypes."""
     leaves, treedef = jax.tree.flatten(params)
-    return _flat_of_shapes(treedef, tuple(jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves), batch)
-
-
-@functools.cache
-def _flat_of_shapes(treedef: jax.tree_util.PyTreeDef, shapes: tuple, batch: tuple[int, ...]) -> _Flat:
-    """:func:`_flat` of the parameters' shapes, computed once per shape (a program asks for it at
-    every step it traces, and each answer traces ``closed_loop.init``)."""
-    params = jax.tree.unflatten(treedef, shapes)
-    leaves, state_def = jax.tree.flatten(jax.eval_shape(partial(closed_loop.init, batch=batch), params))
-    return _Flat(state_def, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
+    return treedef, tuple((x.shape[: x.ndim - len(batch)], x.dtype) for x in leaves), batch
 
 
 def _field(state: State, exo: Exogenous, params: Params) -> tuple[State, Outputs]:
@@ -191,7 +201,8 @@ def _initial_carry(params: Params, horizon: Horizon, batch: tuple[int, ...]) -> 
     """Initial state, empty metrics, the frozen flags and the stage inputs of step 0, for the
     trailing ``batch`` axes (() for one run)."""
     inputs = _stage_inputs(params, horizon, jnp.asarray(0))
-    x = _flat(params, batch).ravel(closed_loop.init(params, batch))
+    state = closed_loop.init(params, batch)
+    x = _flat(params, batch, state).ravel(state)
     return x, metrics.empty(params.plant.m.dtype, batch), jnp.zeros(batch, bool), inputs
 
 
