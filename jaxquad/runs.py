@@ -64,9 +64,8 @@ def check_memory(params: Params, horizon: Horizon, save_every: int) -> None:
     """Raise ``ValueError`` when the trajectory kept (every ``save_every``-th of the N + 1
     points) would not fit in ``MEMORY_SHARE`` of the machine's memory (an estimate)."""
     n = check_horizon(horizon.T, horizon.dt, save_every)
-    values = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(jax.eval_shape(closed_loop.init, params)))
     itemsize = np.dtype(jax.tree.leaves(params)[0].dtype).itemsize
-    need = (n // save_every + 1) * values * itemsize * _BYTES_FACTOR
+    need = (n // save_every + 1) * closed_loop.STATE_SIZE * itemsize * _BYTES_FACTOR
     have = machine_memory()
     if need > MEMORY_SHARE * have:
         raise ValueError(

@@ -10,6 +10,7 @@ from jax.flatten_util import ravel_pytree
 from scipy.integrate import solve_ivp
 
 import jaxquad as jq
+from jaxquad.model import closed_loop
 
 
 def test_hover_with_exact_estimates_commands_mg_and_stays_put():
@@ -25,6 +26,12 @@ def test_hover_with_exact_estimates_commands_mg_and_stays_put():
     start, _ = ravel_pytree(state)
     flat = jax.vmap(lambda s: ravel_pytree(s)[0])(traj.state)
     assert np.max(np.abs(np.asarray(flat) - np.asarray(start)[None])) < 1e-12
+
+
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_state_size_is_the_number_of_values_init_gives(preset):
+    state = jax.eval_shape(closed_loop.init, jq.make(preset))
+    assert sum(x.size for x in jax.tree.leaves(state)) == closed_loop.STATE_SIZE
 
 
 def test_hover_is_not_an_equilibrium_of_the_leaky_adaptive_law():

@@ -33,6 +33,9 @@ class State:
     attitude: AttitudeState
 
 
+STATE_SIZE = 40  # values in a State, for memory estimates that must not trace init (tests check it)
+
+
 @pytree_dataclass
 class Outputs:
     """Signals at one instant: the reference, both loops' outputs, the commanded attitude

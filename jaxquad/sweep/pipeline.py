@@ -62,13 +62,11 @@ _RUN_BYTES_FACTOR = 64
 def check_chunk_memory(config: SweepConfig) -> None:
     """Raise ``ValueError`` when one chunk (chunk_size x variants runs on each device) would not
     fit in ``runs.MEMORY_SHARE`` of the machine's memory (an estimate)."""
-    params = jax.eval_shape(lambda: jq.make(config.preset, dtype="float32"))
-    values = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(jax.eval_shape(closed_loop.init, params)))
     if config.chunk_size is None:  # the runner's default: at most RUNS_PER_DEVICE runs per device
         runs_per_chunk = min(config.n_samples * len(config.variants), len(jax.local_devices()) * RUNS_PER_DEVICE)
     else:
         runs_per_chunk = min(config.chunk_size, config.n_samples) * len(config.variants)
-    need = runs_per_chunk * values * np.dtype(config.dtype).itemsize * _RUN_BYTES_FACTOR
+    need = runs_per_chunk * closed_loop.STATE_SIZE * np.dtype(config.dtype).itemsize * _RUN_BYTES_FACTOR
     have = runs.machine_memory()
     if need > runs.MEMORY_SHARE * have:
         raise ValueError(
