@@ -131,3 +131,37 @@ def test_batch_by_path_equals_stack_of_single_runs():
 def test_batch_names_the_bad_path(values, message):
     with pytest.raises(ValueError, match=message):
         jq.batch(jq.make("default", "A"), values)
+
+
+def test_a_concrete_batch_on_two_devices_traces_its_program_once_and_takes_python_scalars(tmp_path):
+    """On several devices, a concrete batch's per-device program is traced once, in the calling
+    thread (device threads that miss JAX's trace cache together would each trace it), and a
+    shared leaf given as a Python scalar runs as its array does. A subprocess: the device count
+    is fixed at start-up."""
+    import json
+    import subprocess
+    import sys
+
+    from helpers import env_with_devices
+
+    script = tmp_path / "two.py"
+    script.write_text(
+        "import collections, json, jax, jax.monitoring, numpy as np\n"
+        "import jaxquad as jq\n"
+        "from jaxquad.sim import kernel\n"
+        "traces = collections.Counter()\n"
+        "def count(event, duration, fun_name=None, **kwargs):\n"
+        "    if event.endswith('jaxpr_trace_duration'):\n"
+        "        traces[fun_name] += 1\n"
+        "jax.monitoring.register_event_duration_secs_listener(count)\n"
+        "p, a = kernel.monte_carlo_batch(40)\n"
+        "h = jq.Horizon(0.01, 1e-3)\n"
+        "array = jq.simulate_batch(p, a, h).pos_rmse\n"
+        "scalar = jq.simulate_batch(jq.set_path(p, 'plant.g', float(jq.get_path(p, 'plant.g'))), a, h).pos_rmse\n"
+        "print(json.dumps({'devices': len(jax.devices()), 'traces': traces['_local'],\n"
+        "                  'equal': bool(np.array_equal(array, scalar))}))\n"
+    )
+    done = subprocess.run([sys.executable, str(script)], env=env_with_devices(2), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    # two programs (the Python scalar is weakly typed), each traced once
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == {"devices": 2, "traces": 2, "equal": True}

@@ -169,9 +169,9 @@ def _dispatched(
         return jax.tree.map(lambda x: x[:size], share(0))
     # Trace here, once (1 ms when already traced): threads that miss JAX's trace cache together
     # would each trace the program, one after another under the GIL, before compiling side by side.
-    shapes = [x.shape if a is None else (per, *x.shape[1:]) for x, a in zip(leaves, axes, strict=True)]
-    _local_jit.trace([jax.ShapeDtypeStruct(s, x.dtype, weak_type=getattr(x, "weak_type", False))
-                      for s, x in zip(shapes, leaves, strict=True)], **static)  # fmt: skip
+    types = [jax.typeof(x) for x in leaves]  # as jit sees each leaf (a Python scalar is weakly typed)
+    _local_jit.trace([jax.ShapeDtypeStruct(t.shape if a is None else (per, *t.shape[1:]), t.dtype, weak_type=t.weak_type)
+                      for t, a in zip(types, axes, strict=True)], **static)  # fmt: skip
     with ThreadPoolExecutor(len(devices)) as pool:
         shares = list(pool.map(share, range(len(devices))))
     mesh = _mesh(devices)
