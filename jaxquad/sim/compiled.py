@@ -170,8 +170,9 @@ def _dispatched(
     # Trace here, once (1 ms when already traced): threads that miss JAX's trace cache together
     # would each trace the program, one after another under the GIL, before compiling side by side.
     types = [jax.typeof(x) for x in leaves]  # as jit sees each leaf (a Python scalar is weakly typed)
-    _local_jit.trace([jax.ShapeDtypeStruct(t.shape if a is None else (per, *t.shape[1:]), t.dtype, weak_type=t.weak_type)
-                      for t, a in zip(types, axes, strict=True)], **static)  # fmt: skip
+    shapes = [t.shape if a is None else (per, *t.shape[1:]) for t, a in zip(types, axes, strict=True)]
+    avals = [jax.ShapeDtypeStruct(s, t.dtype, weak_type=t.weak_type) for s, t in zip(shapes, types, strict=True)]
+    _local_jit.trace(avals, **static)
     with ThreadPoolExecutor(len(devices)) as pool:
         shares = list(pool.map(share, range(len(devices))))
     mesh = _mesh(devices)
