@@ -160,21 +160,18 @@ def _dispatched(
     static = {"treedef": treedef, "axes": axes, "horizon": horizon, "truncate": truncate, "unroll": unroll,
               "blocks": blocks, "memory": adjoint.MEMORY // blocks}  # fmt: skip
 
-    def share(k: int) -> Metrics:
+    def placed(k: int) -> list[jax.Array]:
         rows = np.minimum(np.arange(k * per, (k + 1) * per), size - 1)
-        local = [jax.device_put(x if a is None else x[rows], devices[k]) for x, a in zip(leaves, axes, strict=True)]
-        return _local_jit(local, **static)
+        return [jax.device_put(x if a is None else x[rows], devices[k]) for x, a in zip(leaves, axes, strict=True)]
 
+    local = [placed(k) for k in range(len(devices))]
     if len(devices) == 1:
-        return jax.tree.map(lambda x: x[:size], share(0))
+        return jax.tree.map(lambda x: x[:size], _local_jit(local[0], **static))
     # Trace here, once (1 ms when already traced): threads that miss JAX's trace cache together
     # would each trace the program, one after another under the GIL, before compiling side by side.
-    types = [jax.typeof(x) for x in leaves]  # as jit sees each leaf (a Python scalar is weakly typed)
-    shapes = [t.shape if a is None else (per, *t.shape[1:]) for t, a in zip(types, axes, strict=True)]
-    avals = [jax.ShapeDtypeStruct(s, t.dtype, weak_type=t.weak_type) for s, t in zip(shapes, types, strict=True)]
-    _local_jit.trace(avals, **static)
+    _local_jit.trace(local[0], **static)
     with ThreadPoolExecutor(len(devices)) as pool:
-        shares = list(pool.map(share, range(len(devices))))
+        shares = list(pool.map(lambda placed_leaves: _local_jit(placed_leaves, **static), local))
     mesh = _mesh(devices)
 
     def join(*parts: jax.Array) -> jax.Array:

@@ -90,6 +90,9 @@ class _Flat:
         )
 
 
+_LAYOUTS: dict[tuple, _Flat] = {}  # _flat's answers, by _layout_key
+
+
 def _flat(params: Params, batch: tuple[int, ...], state: State | None = None) -> _Flat:
     """The flat layout of the state for these parameters and trailing batch axes, computed once
     per program: from ``state`` when given (the initial state, which the caller has traced
@@ -97,15 +100,12 @@ def _flat(params: Params, batch: tuple[int, ...], state: State | None = None) ->
     key = _layout_key(params, batch)
     if key not in _LAYOUTS:
         if state is None:
-            treedef, components = key[0], key[1]
+            treedef, components, _ = key
             shapes = [jax.ShapeDtypeStruct(c + (1,) * len(batch), dtype) for c, dtype in components]
             state = jax.eval_shape(partial(closed_loop.init, batch=batch), jax.tree.unflatten(treedef, shapes))
         leaves, state_def = jax.tree.flatten(state)
         _LAYOUTS[key] = _Flat(state_def, tuple(x.shape[: x.ndim - len(batch)] for x in leaves), batch)
     return _LAYOUTS[key]
-
-
-_LAYOUTS: dict[tuple, _Flat] = {}
 
 
 def _layout_key(params: Params, batch: tuple[int, ...]) -> tuple:
