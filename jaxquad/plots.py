@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import matplotlib
@@ -139,6 +140,16 @@ def _padded_limits(*series: np.ndarray) -> tuple[float, float]:
     return low - pad, high + pad
 
 
+# The observer figure's layout is fixed and its footnote wrapped here: matplotlib's tight_layout and
+# wrap=True each measure every text at every draw, which doubled the time to write the figure.
+_OBSERVER_NOTE = textwrap.fill(
+    "lumped disturbance = what the observer's error dynamics drive dhat to: position d + (U1 R e3 - u)/m "
+    "+ (1/m - ghat) u; attitude d + Coriolis mismatch of the nominal inertia + (l/J - bhat) u "
+    "(docs/model.md, sections 4 and 5)",
+    160,
+)
+
+
 def observer(a: dict, title: str) -> Figure:
     """DO estimates against the external disturbance and the lumped disturbance each DO
     estimates (Figures 5 and 10): the whole run at its full range, and the last seconds zoomed."""
@@ -164,14 +175,8 @@ def observer(a: dict, title: str) -> Figure:
         ax.set_xlabel("t (s)")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, 0.965))
-    fig.text(
-        0.5, 0.005,
-        "lumped disturbance = what the observer's error dynamics drive dhat to: position d + (U1 R e3 - u)/m "
-        "+ (1/m - ghat) u; attitude d + Coriolis mismatch of the nominal inertia + (l/J - bhat) u "
-        "(docs/model.md, sections 4 and 5)",
-        ha="center", va="bottom", fontsize=7, wrap=True,
-    )  # fmt: skip
-    fig.tight_layout(rect=(0, 0.03, 1, 0.95))
+    fig.text(0.5, 0.005, _OBSERVER_NOTE, ha="center", va="bottom", fontsize=7)
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.08, wspace=0.18, hspace=0.15)
     return fig
 
 
@@ -256,7 +261,7 @@ FIGURES = {
 def save_figure(fig: Figure | None, path: str | Path) -> None:
     """Write ``fig`` as PNG and close it (None: a figure with nothing to show, skipped)."""
     if fig is not None:
-        fig.savefig(path, dpi=110, bbox_inches="tight")
+        fig.savefig(path, dpi=110)
         plt.close(fig)
 
 
