@@ -106,7 +106,8 @@ def success_vs_parameters(
     labels = labels or {}
     cols = min(4, len(columns))
     rows = math.ceil(len(columns) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3.3 * rows), squeeze=False)
+    # at least 6.5 in wide: the title is as long as that
+    fig, axes = plt.subplots(rows, cols, figsize=(max(4 * cols, 6.5), 3.3 * rows), squeeze=False)
     for ax, column in zip(axes.flat, columns, strict=False):
         for j, name in enumerate(variants):
             keep = data["variant"] == name
@@ -130,12 +131,24 @@ def success_vs_parameters(
     for ax in axes[:, 0]:
         ax.set_ylabel("success rate")
     handles, names = axes[0, 0].get_legend_handles_labels()
-    top = 1 - 0.6 / fig.get_figheight()  # room for the title and the legend, in figure fractions
-    fig.suptitle("success rate against each sampled value (95 % Wilson intervals)", y=1 - 0.1 / fig.get_figheight())
+    height = fig.get_figheight()
+    fig.suptitle("success rate against each sampled value (95 % Wilson intervals)", y=1 - 0.1 / height)
     fig.legend(handles, names, loc="upper center", ncol=len(variants), fontsize=8,
-               bbox_to_anchor=(0.5, 1 - 0.4 / fig.get_figheight()))  # fmt: skip
-    fig.tight_layout(rect=(0, 0, 1, top))
+               bbox_to_anchor=(0.5, 1 - 0.4 / height))  # fmt: skip
+    _fixed_margins(fig, rows, cols, left=0.65, right=0.15, top=0.95, bottom=0.5, across=0.45, down=0.75)
     return fig
+
+
+def _fixed_margins(fig: Figure, rows: int, cols: int, *, left: float, right: float, top: float, bottom: float,
+                   across: float, down: float) -> None:  # fmt: skip
+    """Place a rows x cols grid of axes with margins and gaps given in inches (room for tick labels,
+    axis labels and titles). A fixed layout: ``tight_layout`` measures every text of every panel
+    first, which took longer than drawing the figure."""
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    axis_w = (width - left - right - (cols - 1) * across) / cols
+    axis_h = (height - top - bottom - (rows - 1) * down) / rows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, top=1 - top / height, bottom=bottom / height,
+                        wspace=across / axis_w, hspace=down / axis_h)  # fmt: skip
 
 
 def heatmap(data: dict[str, np.ndarray], variants: list[str], a: dict, b: dict) -> Figure:
@@ -194,7 +207,7 @@ def write_plots(out: str | Path) -> list[Path]:
     paths = []
     for name, fig in figures.items():
         path = folder / f"{name}.png"
-        storage.atomic_write(path, lambda p, fig=fig: fig.savefig(p, dpi=110, bbox_inches="tight", format="png"))
+        storage.atomic_write(path, lambda p, fig=fig: fig.savefig(p, dpi=110, format="png"))
         plt.close(fig)
         paths.append(path)
     return paths
