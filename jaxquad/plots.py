@@ -208,9 +208,10 @@ def divergence_time(a: dict) -> float | None:
 def lyapunov(a: dict, m: dict, title: str) -> Figure:
     """V(t) = V_pos + V_att of (27) and (43) against the ultimate bound for kappa and kappa',
     and the bound's slack V(t) / bound(t). A diverged run is marked, and its check not judged."""
-    fig, (ax, slack) = plt.subplots(
-        2, 1, figsize=(9, 7), sharex=True, gridspec_kw={"height_ratios": (2, 1)}, layout="constrained"
-    )
+    fig, (ax, slack) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, gridspec_kw={"height_ratios": (2, 1)})
+    # a fixed layout (inches: two-line axis labels on the left, the title above, the five-entry legend below),
+    # as the observer's: the constrained layout measured every text at every draw
+    fig.subplots_adjust(left=1.05 / 9, right=1 - 0.2 / 9, top=1 - 0.55 / 7, bottom=1.2 / 7, hspace=0.06)
     t = a["t"]
     V = a["V_pos"] + a["V_att"]
     diverged = bool(m.get("diverged", False))
@@ -243,7 +244,7 @@ def lyapunov(a: dict, m: dict, title: str) -> Figure:
     ax.set_title(title, color="r" if diverged else "k")
     for axis in (ax, slack):
         axis.grid(alpha=0.3)
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncol=2, fontsize=8)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=2, fontsize=8, bbox_to_anchor=(0.5, 0.005))
     return fig
 
 
