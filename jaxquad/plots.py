@@ -30,6 +30,18 @@ def _grid(rows: int, title: str, cols: int = 1, height: float = 2.0) -> tuple[Fi
     return fig, axes
 
 
+def fixed_margins(fig: Figure, rows: int, cols: int, *, left: float, right: float, top: float, bottom: float,
+                  across: float = 0.0, down: float = 0.0) -> None:  # fmt: skip
+    """Place a rows x cols grid of axes with margins and gaps given in inches (room for tick labels,
+    axis labels, titles and legends). A fixed layout: ``tight_layout`` and the constrained layout
+    measure every text of every panel at each draw, which took longer than drawing the figure."""
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    axis_w = (width - left - right - (cols - 1) * across) / cols
+    axis_h = (height - top - bottom - (rows - 1) * down) / rows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, top=1 - top / height, bottom=bottom / height,
+                        wspace=across / axis_w, hspace=down / axis_h)  # fmt: skip
+
+
 def trajectory_3d(a: dict, title: str) -> Figure:
     """3-D path against the reference (the paper's Figures 1 and 6), with start and end markers,
     on equal axis scales."""
@@ -140,8 +152,7 @@ def _padded_limits(*series: np.ndarray) -> tuple[float, float]:
     return low - pad, high + pad
 
 
-# The observer figure's layout is fixed and its footnote wrapped here: matplotlib's tight_layout and
-# wrap=True each measure every text at every draw, which doubled the time to write the figure.
+# Wrapped here: matplotlib's wrap=True measures the text word by word at every draw.
 _OBSERVER_NOTE = textwrap.fill(
     "lumped disturbance = what the observer's error dynamics drive dhat to: position d + (U1 R e3 - u)/m "
     "+ (1/m - ghat) u; attitude d + Coriolis mismatch of the nominal inertia + (l/J - bhat) u "
@@ -176,7 +187,7 @@ def observer(a: dict, title: str) -> Figure:
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper center", ncol=3, fontsize=8, bbox_to_anchor=(0.5, 0.965))
     fig.text(0.5, 0.005, _OBSERVER_NOTE, ha="center", va="bottom", fontsize=7)
-    fig.subplots_adjust(left=0.08, right=0.98, top=0.9, bottom=0.08, wspace=0.18, hspace=0.15)
+    fixed_margins(fig, 6, 2, left=0.88, right=0.22, top=1.25, bottom=1.0, across=0.82, down=0.23)
     return fig
 
 
@@ -209,9 +220,8 @@ def lyapunov(a: dict, m: dict, title: str) -> Figure:
     """V(t) = V_pos + V_att of (27) and (43) against the ultimate bound for kappa and kappa',
     and the bound's slack V(t) / bound(t). A diverged run is marked, and its check not judged."""
     fig, (ax, slack) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, gridspec_kw={"height_ratios": (2, 1)})
-    # a fixed layout (inches: two-line axis labels on the left, the title above, the five-entry legend below),
-    # as the observer's: the constrained layout measured every text at every draw
-    fig.subplots_adjust(left=1.05 / 9, right=1 - 0.2 / 9, top=1 - 0.55 / 7, bottom=1.2 / 7, hspace=0.06)
+    # two-line axis labels on the left, a two-line title above, the five-entry legend below
+    fixed_margins(fig, 2, 1, left=1.05, right=0.2, top=0.55, bottom=1.2, down=0.15)
     t = a["t"]
     V = a["V_pos"] + a["V_att"]
     diverged = bool(m.get("diverged", False))

@@ -171,7 +171,7 @@ def _dispatched(
     # would each trace the program, one after another under the GIL, before compiling side by side.
     _local_jit.trace(local[0], **static)
     with ThreadPoolExecutor(len(devices)) as pool:
-        shares = list(pool.map(lambda placed_leaves: _local_jit(placed_leaves, **static), local))
+        shares = list(pool.map(partial(_local_jit, **static), local))
     mesh = _mesh(devices)
 
     def join(*parts: jax.Array) -> jax.Array:

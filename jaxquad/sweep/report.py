@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 
 import jaxquad as jq
 from jaxquad import runs  # through jaxquad.plots: the Agg backend
+from jaxquad.plots import fixed_margins
 from jaxquad.sweep import storage
 from jaxquad.sweep.columns import MODE_WORDS, channel_name, entry_columns, paths_text, unit
 from jaxquad.sweep.loading import load_config
@@ -135,20 +136,8 @@ def success_vs_parameters(
     fig.suptitle("success rate against each sampled value (95 % Wilson intervals)", y=1 - 0.1 / height)
     fig.legend(handles, names, loc="upper center", ncol=len(variants), fontsize=8,
                bbox_to_anchor=(0.5, 1 - 0.4 / height))  # fmt: skip
-    _fixed_margins(fig, rows, cols, left=0.65, right=0.15, top=0.95, bottom=0.5, across=0.45, down=0.75)
+    fixed_margins(fig, rows, cols, left=0.65, right=0.15, top=0.95, bottom=0.5, across=0.45, down=0.75)
     return fig
-
-
-def _fixed_margins(fig: Figure, rows: int, cols: int, *, left: float, right: float, top: float, bottom: float,
-                   across: float, down: float) -> None:  # fmt: skip
-    """Place a rows x cols grid of axes with margins and gaps given in inches (room for tick labels,
-    axis labels and titles). A fixed layout: ``tight_layout`` measures every text of every panel
-    first, which took longer than drawing the figure."""
-    width, height = fig.get_figwidth(), fig.get_figheight()
-    axis_w = (width - left - right - (cols - 1) * across) / cols
-    axis_h = (height - top - bottom - (rows - 1) * down) / rows
-    fig.subplots_adjust(left=left / width, right=1 - right / width, top=1 - top / height, bottom=bottom / height,
-                        wspace=across / axis_w, hspace=down / axis_h)  # fmt: skip
 
 
 def heatmap(data: dict[str, np.ndarray], variants: list[str], a: dict, b: dict) -> Figure:
