@@ -270,9 +270,10 @@ FIGURES = {
 
 
 def save_figure(fig: Figure | None, path: str | Path) -> None:
-    """Write ``fig`` as PNG and close it (None: a figure with nothing to show, skipped)."""
+    """Write ``fig`` as PNG (whatever the path's suffix) and close it (None: a figure with nothing
+    to show, skipped)."""
     if fig is not None:
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, format="png")
         plt.close(fig)
 
 

@@ -19,6 +19,7 @@ from jaxquad.attack.search import Result
 from jaxquad.io import run_io
 from jaxquad.io.disturbance_io import load_disturbance, save_disturbance
 from jaxquad.model.params import Params
+from jaxquad.plots import save_figure
 
 
 def save_member(result: Result, bounds: Bounds, path: Path, header: str) -> None:
@@ -80,7 +81,7 @@ def search_figure(gradient: Result, random: Result, title: str) -> Figure:
 
 def curve_figure(gradient: Result, random: Result, out: Path, title: str) -> None:
     """Write :func:`search_figure` to ``out/search.png``."""
-    search_figure(gradient, random, title).savefig(out / "search.png", dpi=110)
+    save_figure(search_figure(gradient, random, title), out / "search.png")
 
 
 def write_report(out: Path, report: dict) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+from functools import partial
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -18,8 +19,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 import jaxquad as jq
-from jaxquad import runs  # through jaxquad.plots: the Agg backend
-from jaxquad.plots import fixed_margins
+from jaxquad import runs
+from jaxquad.plots import fixed_margins, save_figure
 from jaxquad.sweep import storage
 from jaxquad.sweep.columns import MODE_WORDS, channel_name, entry_columns, paths_text, unit
 from jaxquad.sweep.loading import load_config
@@ -196,8 +197,7 @@ def write_plots(out: str | Path) -> list[Path]:
     paths = []
     for name, fig in figures.items():
         path = folder / f"{name}.png"
-        storage.atomic_write(path, lambda p, fig=fig: fig.savefig(p, dpi=110, format="png"))
-        plt.close(fig)
+        storage.atomic_write(path, partial(save_figure, fig))
         paths.append(path)
     return paths
 
